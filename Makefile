@@ -1,0 +1,42 @@
+# nfsac-jax: every entry point a user types. `make help` lists them.
+PY      ?= python3
+VENV    ?= .venv
+BIN     := $(VENV)/bin
+STAMP   := $(VENV)/.installed
+PYTEST_ARGS ?=
+
+.PHONY: help install test demo toy bench bench-flows bench-update clean
+
+help:
+	@echo "make install       create .venv and install nfsac-jax with [dev] (pinned, requirements.lock)"
+	@echo "make test          install if needed, then run the test suite"
+	@echo "make demo          SAC-NF and SAC on four_goals, 5 vmapped seeds, trajectories figure"
+	@echo "make toy           both toy experiments (four_goals, pitfall) and their figures"
+	@echo "make bench         all CPU benchmarks (JSON on stdout)"
+	@echo "make bench-flows   flows forward+log-det timings (JSON)"
+	@echo "make bench-update  one SAC-NF update vs one Gaussian SAC update (JSON)"
+	@echo "make clean         remove .venv and caches (runs/ is kept)"
+
+$(STAMP): pyproject.toml requirements.lock
+	$(PY) -m venv $(VENV)
+	$(BIN)/pip install -q -c requirements.lock -e '.[dev]'
+	touch $(STAMP)
+
+install: $(STAMP)
+
+# pytest exits 5 when it collected no test: treat that as a failure, never as green.
+test: $(STAMP)
+	@$(BIN)/python -m pytest -q $(PYTEST_ARGS) tests; rc=$$?; \
+	if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests" >&2; exit 1; fi; exit $$rc
+
+bench: bench-flows bench-update
+
+bench-flows: $(STAMP)
+	$(BIN)/nfsac bench flows
+
+bench-update: $(STAMP)
+	$(BIN)/nfsac bench update
+
+clean:
+	rm -rf $(VENV) .pytest_cache .hypothesis build *.egg-info
+	find . -name __pycache__ -type d -prune -exec rm -rf {} +

@@ -1,0 +1,28 @@
+"""Benchmarks (not tests): `nfsac bench NAME` / `python -m nfsac_jax.bench NAME` print JSON.
+
+Each benchmark module defines `run(argv: list[str]) -> dict`; the result is printed as JSON on stdout.
+"""
+from __future__ import annotations
+
+import importlib
+import json
+import sys
+
+BENCHMARKS = {
+    "flows": "nfsac_jax.bench.flows",    # jitted forward+log-det of flow chains vs one affine bijector
+    "update": "nfsac_jax.bench.update",  # one SAC-NF update vs one Gaussian SAC update (CPU)
+}
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help"):
+        print(f"usage: nfsac bench {{{','.join(BENCHMARKS)}}} [options]")
+        return 0 if argv else 2
+    name, rest = argv[0], argv[1:]
+    if name not in BENCHMARKS:
+        print(f"nfsac bench: unknown benchmark {name!r}; allowed: {', '.join(BENCHMARKS)}", file=sys.stderr)
+        return 2
+    result = importlib.import_module(BENCHMARKS[name]).run(rest)
+    print(json.dumps(result, indent=2))
+    return 0

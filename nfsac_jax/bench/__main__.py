@@ -1,0 +1,5 @@
+import sys
+
+from nfsac_jax.bench import main
+
+sys.exit(main())
