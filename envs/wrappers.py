@@ -16,6 +16,9 @@ class Wrapper:
 
     def __getattr__(self, name):
         # Everything not overridden (sizes, episode_length, task constants) comes from the inner env.
+        # `env` itself and dunders must fail normally, or copy/pickle would recurse forever.
+        if name == "env" or name.startswith("__"):
+            raise AttributeError(name)
         return getattr(self.env, name)
 
     @property

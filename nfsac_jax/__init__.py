@@ -1,0 +1,37 @@
+"""nfsac-jax: SAC with normalizing-flow policies (SAC-NF, Mazoure et al. 2019) in JAX.
+
+    from nfsac_jax import flows                    # radial / planar / IAF bijectors (distrax API)
+    result = nfsac_jax.train(config)               # config: Config, dict, or preset name + overrides
+    agent = nfsac_jax.load(run_dir, seed=0)        # agent.act(obs, key, deterministic=False)
+"""
+from __future__ import annotations
+
+__version__ = "0.1.0"
+
+
+def train(config=None, *, resume: bool = False, overwrite: bool = False, progress: bool = False, **overrides):
+    """Train and return a `runner.Result` (rows, summary, final state).
+
+    `config` is a `Config`, a dict of fields, a preset name, or None (the env's default preset);
+    keyword overrides apply on top. Bad values raise `ConfigError` before anything compiles.
+    """
+    import dataclasses
+
+    from nfsac_jax.config import Config, resolve
+    from nfsac_jax.runner import run
+
+    if isinstance(config, Config):
+        cfg = dataclasses.replace(config, **overrides) if overrides else config
+    elif isinstance(config, dict):
+        merged = dict(config, **overrides)
+        cfg = resolve(merged.pop("preset", None), **merged)
+    else:
+        cfg = resolve(config, **overrides)
+    return run(cfg, resume=resume, overwrite=overwrite, progress=progress)
+
+
+def load(run_dir: str, seed: int = 0):
+    """The trained policy of `seed` in `run_dir`: `agent.act(obs, key, deterministic=False)`."""
+    from nfsac_jax.runner import load as _load
+
+    return _load(run_dir, seed)

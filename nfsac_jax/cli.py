@@ -1,0 +1,149 @@
+"""`nfsac` command line (also `python -m nfsac_jax`).
+
+    nfsac train  [--preset NAME] [--env NAME] [flags...]   train (flags override the preset)
+    nfsac bench  flows|update                             benchmarks, JSON on stdout
+
+Exit codes: 0 success; 2 bad input (one line on stderr naming the field, before any compile);
+3 a non-finite loss/parameter/return stopped the run (the last good checkpoint is kept).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+
+EXIT_BAD_INPUT = 2
+EXIT_NONFINITE = 3
+
+# flag -> (config field, type, help)
+_TRAIN_FLAGS = [
+    ("--env", "env", str, "task name"),
+    ("--algo", "algo", str, "sac | td3"),
+    ("--policy", "policy", str, "gaussian | radial | planar | iaf"),
+    ("--flows", "flows", int, "number of flow layers"),
+    ("--base", "base", str, "conditional | average"),
+    ("--hidden", "hidden", str, "policy hidden sizes, comma separated (e.g. 256 or 256,256)"),
+    ("--critic-hidden", "critic_hidden", str, "Q/V hidden sizes, comma separated"),
+    ("--critic", "critic", str, "q (twin Q + target Q) | v (V + target V, Algorithm 1)"),
+    ("--seeds", "seeds", int, "number of seeds, vmapped in one program"),
+    ("--seed", "seed", int, "base random seed"),
+    ("--steps", "steps", int, "environment steps per seed"),
+    ("--num-envs", "num_envs", int, "environments per seed stepped each iteration"),
+    ("--updates-per-iter", "updates_per_iter", int, "gradient updates per iteration"),
+    ("--batch-size", "batch_size", int, "minibatch size"),
+    ("--buffer-size", "buffer_size", int, "replay capacity per seed"),
+    ("--start-steps", "start_steps", int, "uniform random actions for the first N steps"),
+    ("--episode-length", "episode_length", int, "override the task's episode length"),
+    ("--lr", "lr", float, "learning rate of every group not set below"),
+    ("--lr-q", "lr_q", float, "Q learning rate"),
+    ("--lr-v", "lr_v", float, "V learning rate"),
+    ("--lr-theta", "lr_theta", float, "base policy learning rate"),
+    ("--lr-phi", "lr_phi", float, "flow layers learning rate"),
+    ("--lr-alpha", "lr_alpha", float, "temperature learning rate (with --autotune)"),
+    ("--flow-weight-decay", "flow_weight_decay", float, "L2 weight decay on flow parameters only"),
+    ("--alpha", "alpha", float, "entropy temperature (initial value with --autotune)"),
+    ("--target-entropy", "target_entropy", float, "target entropy for --autotune (default -|A|)"),
+    ("--gamma", "gamma", float, "discount"),
+    ("--tau", "tau", float, "Polyak averaging rate of the targets"),
+    ("--reward-scale", "reward_scale", float, "reward multiplier in the critic target"),
+    ("--eval-every", "eval_every", int, "environment steps between evaluations"),
+    ("--eval-episodes", "eval_episodes", int, "deterministic episodes per evaluation"),
+    ("--checkpoint-every", "checkpoint_every", int, "environment steps between checkpoints (0: every evaluation)"),
+    ("--keep", "keep", int, "checkpoints to keep"),
+    ("--matmul-precision", "matmul_precision", str, "default | high | highest"),
+    ("--out", "out", str, "run folder"),
+]
+
+
+def _sizes(text: str, flag: str):
+    try:
+        sizes = tuple(int(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise SystemExit(_bad(f"{flag}: expected comma-separated integers, got {text!r}"))
+    return sizes
+
+
+def _bad(message: str) -> int:
+    print(f"nfsac: error: {message}", file=sys.stderr)
+    return EXIT_BAD_INPUT
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # argparse's own errors: one line, exit 2
+        self.exit(EXIT_BAD_INPUT, f"nfsac: error: {message}\n")
+
+
+def _train_epilog() -> str:
+    import envs
+    from nfsac_jax.config import default_presets, presets
+
+    defaults = default_presets()
+    lines = ["tasks (default preset):"]
+    for name in envs.names():
+        lines.append(f"  {name:<26} {defaults.get(name, '(config defaults)')}")
+    lines.append("presets:")
+    for name, values in sorted(presets().items()):
+        lines.append(f"  {name:<26} env={values.get('env')} policy={values.get('policy')} flows={values.get('flows', '-')}")
+    return "\n".join(lines)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="nfsac", description="SAC-NF in JAX: train, benchmark.")
+    sub = parser.add_subparsers(dest="command", parser_class=_Parser)
+    train = sub.add_parser("train", help="train SAC / SAC-NF / TD3", epilog=_train_epilog(),
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+    train.add_argument("--preset", help="named preset (default: the task's default preset)")
+    for flag, dest, typ, text in _TRAIN_FLAGS:
+        train.add_argument(flag, dest=dest, type=str if dest in ("hidden", "critic_hidden") else typ, help=text)
+    train.add_argument("--autotune", action="store_true", default=None, help="learn alpha (target entropy -|A|)")
+    train.add_argument("--resume", action="store_true", help="continue the run in --out from its latest checkpoint")
+    train.add_argument("--overwrite", action="store_true", help="replace a non-empty --out folder")
+    train.add_argument("--quiet", action="store_true", help="no progress output")
+    bench = sub.add_parser("bench", help="benchmarks (JSON on stdout)")
+    bench.add_argument("name", help="flows | update")
+    bench.add_argument("rest", nargs=argparse.REMAINDER)
+    return parser
+
+
+def _cmd_train(args) -> int:
+    from nfsac_jax.config import ConfigError, resolve, validate
+
+    overrides = {dest: getattr(args, dest) for _, dest, _, _ in _TRAIN_FLAGS}
+    overrides["autotune"] = args.autotune
+    for name, flag in (("hidden", "--hidden"), ("critic_hidden", "--critic-hidden")):
+        if overrides[name] is not None:
+            overrides[name] = _sizes(overrides[name], flag)
+    try:
+        cfg = validate(resolve(args.preset, **overrides))
+        from nfsac_jax.runner import NonFiniteError, prepare_out, run
+
+        prepare_out(cfg, args.resume, args.overwrite)  # before anything compiles
+    except ConfigError as err:
+        return _bad(str(err))
+    try:
+        result = run(cfg, resume=args.resume, overwrite=args.overwrite, progress=not args.quiet)
+    except ConfigError as err:
+        return _bad(str(err))
+    except NonFiniteError as err:
+        print(f"nfsac: error: {err}", file=sys.stderr)
+        return EXIT_NONFINITE
+    s = result.summary
+    print(f"done: best eval return {s['max_eval_return_mean']:.2f} +- {s['max_eval_return_std']:.2f} "
+          f"over {cfg.seeds} seeds, {s['wall_s']:.1f}s" + (f", run folder {cfg.out}" if cfg.out else ""))
+    return 0
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command == "train":
+        return _cmd_train(args)
+    if args.command == "bench":
+        from nfsac_jax.bench import main as bench_main
+
+        return bench_main([args.name, *args.rest])
+    parser.print_help()
+    return EXIT_BAD_INPUT
+
+
+if __name__ == "__main__":
+    sys.exit(main())

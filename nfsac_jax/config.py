@@ -1,0 +1,252 @@
+"""Run configuration: one typed dataclass, presets, and validation with one-line errors.
+
+Resolution order: `Config` defaults < the preset (the task's default preset when none is named)
+< explicit overrides (CLI flags or keyword arguments). `validate` checks everything that can be
+checked without compiling anything and raises `ConfigError(field, message)`.
+"""
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import math
+import pkgutil
+from dataclasses import dataclass, field, fields
+from typing import Any, Optional
+
+POLICIES = ("gaussian", "radial", "planar", "iaf")
+BASES = ("conditional", "average")
+CRITICS = ("q", "v")
+ALGOS = ("sac", "td3")
+PRECISIONS = ("default", "high", "highest")
+
+
+class ConfigError(ValueError):
+    """A bad configuration value. `str(err)` is the one-line message: 'field: what is allowed'."""
+
+    def __init__(self, field_name: str, message: str):
+        self.field = field_name
+        super().__init__(f"{field_name}: {message}")
+
+
+@dataclass(frozen=True)
+class Config:
+    # what to train
+    env: str = "four_goals"
+    preset: Optional[str] = None
+    algo: str = "sac"                    # sac | td3
+    policy: str = "radial"               # gaussian (flows = 0) | radial | planar | iaf
+    flows: int = 4                       # number of flow layers (ignored, resolved to 0, for gaussian)
+    base: str = "conditional"            # conditional: sigma(s) from the network; average: free vector
+    hidden: tuple = (256,)               # policy state-embedding MLP
+    critic_hidden: tuple = (256, 256)    # Q and V networks
+    critic: str = "q"                    # q: twin Q + target Q (public SAC-NF code); v: paper's V + target V
+    # how much
+    seeds: int = 5
+    seed: int = 0
+    steps: int = 1_000_000               # environment steps per seed
+    num_envs: int = 1                    # environments stepped per iteration, per seed
+    updates_per_iter: int = 1            # gradient updates per iteration (UTD = this / num_envs)
+    batch_size: int = 256
+    buffer_size: int = 1_000_000         # replay capacity per seed (transitions)
+    start_steps: int = 10_000            # uniform random actions for the first env steps
+    episode_length: Optional[int] = None # None: the task's own
+    # optimisation
+    lr: float = 3e-4                     # default for every group below left as None
+    lr_q: Optional[float] = None
+    lr_v: Optional[float] = None
+    lr_theta: Optional[float] = None     # base policy (embedding, mean, scale)
+    lr_phi: Optional[float] = None       # flow layers
+    lr_alpha: Optional[float] = None     # temperature (autotune only)
+    flow_weight_decay: float = 0.0       # L2 on flow parameters only ("reg_nf" in the public code)
+    alpha: float = 0.05                  # fixed temperature (initial value when autotune)
+    autotune: bool = False               # learn alpha towards target entropy
+    target_entropy: Optional[float] = None  # None: -|A|
+    gamma: float = 0.99
+    tau: float = 0.005
+    reward_scale: float = 1.0
+    # TD3 (algo = td3)
+    td3_policy_delay: int = 2
+    td3_target_noise: float = 0.2
+    td3_noise_clip: float = 0.5
+    td3_explore_noise: float = 0.1
+    # evaluation, outputs
+    eval_every: int = 10_000             # environment steps between evaluations (one compiled segment)
+    eval_episodes: int = 10
+    checkpoint_every: int = 0            # environment steps; 0: at every evaluation
+    keep: int = 2                        # checkpoints kept
+    matmul_precision: str = "highest"    # TF32 can hurt RL stability: highest by default
+    out: Optional[str] = None
+
+    # ---- derived quantities (not fields) ----
+    @property
+    def num_flows(self) -> int:
+        return 0 if self.policy == "gaussian" else self.flows
+
+    @property
+    def flow_kinds(self) -> tuple:
+        return (self.policy,) * self.num_flows
+
+    @property
+    def iters_per_segment(self) -> int:
+        return self.eval_every // self.num_envs
+
+    @property
+    def num_segments(self) -> int:
+        return self.steps // self.eval_every
+
+    def lr_of(self, group: str) -> float:
+        value = getattr(self, f"lr_{group}")
+        return self.lr if value is None else value
+
+    def to_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["hidden"] = list(self.hidden)
+        d["critic_hidden"] = list(self.critic_hidden)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Config":
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise ConfigError(unknown[0], f"unknown config field; known fields: {', '.join(sorted(known))}")
+        d = dict(d)
+        for name in ("hidden", "critic_hidden"):
+            if name in d and d[name] is not None:
+                d[name] = tuple(int(v) for v in d[name])
+        return cls(**d)
+
+
+# Fields that may differ between a checkpoint and a resumed run.
+RESUMABLE_FIELDS = ("steps", "out")
+
+
+# ---------------------------------------------------------------- presets
+def _preset_modules():
+    import experiments
+
+    for info in pkgutil.iter_modules(experiments.__path__):
+        yield importlib.import_module(f"experiments.{info.name}")
+
+
+def presets() -> dict[str, dict]:
+    """All presets, by name, from the modules of `experiments/`."""
+    out: dict[str, dict] = {}
+    for module in _preset_modules():
+        for name, values in getattr(module, "PRESETS", {}).items():
+            if name in out:
+                raise RuntimeError(f"preset {name!r} defined twice (in {module.__name__})")
+            out[name] = dict(values)
+    return out
+
+
+def default_presets() -> dict[str, str]:
+    """Task name -> the preset used when `--preset` is not given."""
+    out: dict[str, str] = {}
+    for module in _preset_modules():
+        out.update(getattr(module, "DEFAULT_PRESETS", {}))
+    return out
+
+
+def resolve(preset: Optional[str] = None, **overrides: Any) -> Config:
+    """Config defaults < preset (or the env's default preset) < overrides (None values ignored)."""
+    overrides = {k: v for k, v in overrides.items() if v is not None}
+    all_presets = presets()
+    values: dict[str, Any] = {}
+    if preset is None:
+        env = overrides.get("env", Config.env)
+        preset = default_presets().get(env)
+    if preset is not None:
+        if preset not in all_presets:
+            raise ConfigError("preset", f"unknown preset {preset!r}; known presets: {', '.join(sorted(all_presets))}")
+        values.update(all_presets[preset])
+        values["preset"] = preset
+    values.update(overrides)
+    cfg = Config.from_dict(values)
+    if cfg.policy == "gaussian" and cfg.flows != 0:
+        cfg = dataclasses.replace(cfg, flows=0)
+    return cfg
+
+
+# ---------------------------------------------------------------- validation
+def _choice(name, value, allowed):
+    if value not in allowed:
+        raise ConfigError(name, f"got {value!r}; allowed: {', '.join(allowed)}")
+
+
+def _int_at_least(name, value, low):
+    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        raise ConfigError(name, f"must be an integer >= {low}, got {value!r}")
+
+
+def _positive_float(name, value, allow_zero=False):
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    ok = ok and (value >= 0 if allow_zero else value > 0)
+    if not ok:
+        what = "a finite number >= 0" if allow_zero else "a finite number > 0"
+        raise ConfigError(name, f"must be {what}, got {value!r}")
+
+
+def validate(cfg: Config) -> Config:
+    """Check every field; raise ConfigError naming the first bad one. Cheap: compiles nothing."""
+    import envs
+
+    if cfg.env not in envs.names():
+        raise ConfigError("env", f"unknown task {cfg.env!r}; allowed: {', '.join(envs.names())}")
+    _choice("algo", cfg.algo, ALGOS)
+    _choice("policy", cfg.policy, POLICIES)
+    _choice("base", cfg.base, BASES)
+    _choice("critic", cfg.critic, CRITICS)
+    _choice("matmul_precision", cfg.matmul_precision, PRECISIONS)
+    _int_at_least("flows", cfg.flows, 0)
+    if cfg.policy != "gaussian" and cfg.flows < 1:
+        raise ConfigError("flows", f"policy {cfg.policy} needs flows >= 1 (use --policy gaussian for none)")
+    if cfg.algo == "td3" and cfg.policy != "gaussian":
+        raise ConfigError("policy", "td3 uses a deterministic policy: allowed with td3: gaussian")
+    if cfg.algo == "td3" and cfg.critic != "q":
+        raise ConfigError("critic", "td3 uses twin Q critics: allowed with td3: q")
+    for name in ("hidden", "critic_hidden"):
+        value = getattr(cfg, name)
+        if not isinstance(value, tuple) or not all(isinstance(v, int) and v >= 1 for v in value):
+            raise ConfigError(name, f"must be a list of layer widths >= 1, got {value!r}")
+    if len(cfg.critic_hidden) < 1:
+        raise ConfigError("critic_hidden", "needs at least one hidden layer")
+    for name in ("seeds", "steps", "num_envs", "updates_per_iter", "batch_size", "buffer_size",
+                 "eval_every", "eval_episodes", "keep", "td3_policy_delay"):
+        _int_at_least(name, getattr(cfg, name), 1)
+    for name in ("seed", "start_steps", "checkpoint_every"):
+        _int_at_least(name, getattr(cfg, name), 0)
+    if cfg.episode_length is not None:
+        _int_at_least("episode_length", cfg.episode_length, 1)
+    if cfg.batch_size > cfg.buffer_size:
+        raise ConfigError("batch_size", f"must be <= buffer_size ({cfg.buffer_size}), got {cfg.batch_size}")
+    if cfg.eval_every % cfg.num_envs:
+        raise ConfigError("eval_every", f"must be a multiple of num_envs ({cfg.num_envs}), got {cfg.eval_every}")
+    if cfg.steps % cfg.eval_every:
+        raise ConfigError("steps", f"must be a multiple of eval_every ({cfg.eval_every}), got {cfg.steps}")
+    if cfg.checkpoint_every % cfg.eval_every:
+        raise ConfigError("checkpoint_every", f"must be 0 or a multiple of eval_every ({cfg.eval_every}), got {cfg.checkpoint_every}")
+    for name in ("lr", "lr_q", "lr_v", "lr_theta", "lr_phi", "lr_alpha"):
+        value = getattr(cfg, name)
+        if value is not None:
+            _positive_float(name, value)
+    _positive_float("alpha", cfg.alpha, allow_zero=not cfg.autotune)
+    _positive_float("flow_weight_decay", cfg.flow_weight_decay, allow_zero=True)
+    _positive_float("reward_scale", cfg.reward_scale)
+    for name in ("td3_target_noise", "td3_noise_clip", "td3_explore_noise"):
+        _positive_float(name, getattr(cfg, name), allow_zero=True)
+    if not (0.0 <= cfg.gamma < 1.0):
+        raise ConfigError("gamma", f"must be in [0, 1), got {cfg.gamma!r}")
+    if not (0.0 < cfg.tau <= 1.0):
+        raise ConfigError("tau", f"must be in (0, 1], got {cfg.tau!r}")
+    if cfg.target_entropy is not None and not math.isfinite(cfg.target_entropy):
+        raise ConfigError("target_entropy", f"must be finite, got {cfg.target_entropy!r}")
+    if cfg.policy == "iaf" and cfg.env in envs.TOY_TASKS:
+        pass  # 2-D actions: IAF is fine (needs action dim >= 2)
+    return cfg
+
+
+def replay_bytes(cfg: Config, obs_size: int, act_size: int) -> int:
+    """Bytes the replay buffers of all seeds take on the device (float32 fields)."""
+    per_transition = 4 * (2 * obs_size + act_size + 2)
+    return cfg.seeds * cfg.buffer_size * per_transition

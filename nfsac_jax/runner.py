@@ -1,0 +1,338 @@
+"""The host loop: call the compiled segment again and again; log, checkpoint, resume, guard.
+
+It never steps an environment or an update itself: each call of `segment` runs
+`eval_every / num_envs` iterations and an evaluation for every seed inside one compiled program.
+
+Run folder (`--out`):
+    config.json     the fully resolved config
+    metrics.csv     one row per seed per evaluation
+    summary.json    best and final returns, wall time
+    policy.msgpack  policy parameters of every seed (for `nfsac_jax.load`)
+    checkpoints/    orbax checkpoints of the full training state (see checkpoint.py)
+"""
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import json
+import math
+import os
+import shutil
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from typing import Any, Optional
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import serialization
+
+from nfsac_jax import checkpoint as ckpt
+from nfsac_jax.config import RESUMABLE_FIELDS, Config, ConfigError, replay_bytes, validate
+from nfsac_jax.train import METRICS, WATCHED, Program, seed_keys
+
+CSV_COLUMNS = ("seed", "env_steps", "eval_return", "eval_return_std", "train_return", *METRICS, "updates", "wall_s")
+
+
+class NonFiniteError(RuntimeError):
+    """A loss, parameter or return went NaN/inf. str() is the one-line report."""
+
+    def __init__(self, quantity: str, seed: int, env_step: int, checkpoint: Optional[str]):
+        self.quantity, self.seed, self.env_step = quantity, seed, env_step
+        kept = f"; last good checkpoint kept: {checkpoint}" if checkpoint else "; no checkpoint was written yet"
+        super().__init__(f"non-finite {quantity} in seed {seed} at environment step {env_step}{kept}")
+
+
+@dataclass
+class Result:
+    config: Config
+    rows: list            # metrics rows (dicts), one per seed per evaluation
+    summary: dict
+    state: Any            # final TrainState (leaves with a leading seed axis)
+    program: Program
+    out: Optional[str]
+
+
+# ---------------------------------------------------------------- small file helpers
+def atomic_write(path: str, data: bytes | str) -> None:
+    """Write to a temporary file in the same folder, fsync, then rename over `path`."""
+    mode = "wb" if isinstance(data, bytes) else "w"
+    folder = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp-", suffix=os.path.basename(path))
+    try:
+        with os.fdopen(fd, mode) as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def _csv_text(rows) -> str:
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=CSV_COLUMNS, extrasaction="ignore")
+    writer.writeheader()
+    writer.writerows(rows)
+    return buf.getvalue()
+
+
+def _check_writable(folder: str) -> None:
+    probe = os.path.abspath(folder)
+    while not os.path.exists(probe):
+        parent = os.path.dirname(probe)
+        if parent == probe:
+            break
+        probe = parent
+    if not os.path.isdir(probe) or not os.access(probe, os.W_OK | os.X_OK):
+        raise ConfigError("out", f"cannot write to {folder!r} ({probe!r} is not a writable folder)")
+
+
+def _config_diff(saved: dict, cfg: Config) -> Optional[str]:
+    current = cfg.to_dict()
+    for name, value in current.items():
+        if name in RESUMABLE_FIELDS:
+            continue
+        old = saved.get(name)
+        if isinstance(old, list):
+            old = list(old)
+        if isinstance(value, tuple):
+            value = list(value)
+        if old != value:
+            return f"{name}: checkpoint has {old!r}, this run has {value!r}"
+    return None
+
+
+def _device_memory_bytes() -> Optional[int]:
+    dev = jax.devices()[0]
+    try:
+        stats = dev.memory_stats()
+        if stats and "bytes_limit" in stats:
+            return int(stats["bytes_limit"]) - int(stats.get("bytes_in_use", 0))
+    except Exception:  # CPU devices may not report memory
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError):
+        return None
+
+
+def check_memory(cfg: Config, obs_size: int, act_size: int) -> None:
+    need = replay_bytes(cfg, obs_size, act_size)
+    have = _device_memory_bytes()
+    # The donated training state is held once, but XLA may keep one more copy around an update.
+    if have is not None and 2 * need > have:
+        raise ConfigError("buffer_size", f"replay of {cfg.seeds} seeds x {cfg.buffer_size} transitions needs "
+                          f"~{need / 2**30:.2f} GiB (x2 with the working copy) but the device has "
+                          f"{have / 2**30:.2f} GiB free; lower --buffer-size or --seeds")
+
+
+def prepare_out(cfg: Config, resume: bool, overwrite: bool) -> Optional[dict]:
+    """Check the output folder before anything compiles. Returns the checkpoint meta on resume."""
+    out = cfg.out
+    if out is None:
+        if resume:
+            raise ConfigError("resume", "needs --out (the run folder to continue)")
+        return None
+    _check_writable(out)
+    exists = os.path.isdir(out) and bool(os.listdir(out))
+    if os.path.exists(out) and not os.path.isdir(out):
+        raise ConfigError("out", f"{out!r} exists and is not a folder")
+    if resume:
+        if not exists:
+            raise ConfigError("resume", f"no run to resume in {out!r} (missing or empty)")
+        try:
+            _, meta = ckpt.restore_meta(os.path.join(out, "checkpoints"))
+        except ckpt.CheckpointError as err:
+            raise ConfigError("resume", str(err)) from None
+        diff = _config_diff(meta["config"], cfg)
+        if diff:
+            raise ConfigError("resume", f"config differs from the checkpoint's: {diff}")
+        if cfg.steps < meta["env_steps"]:
+            raise ConfigError("steps", f"must be >= the checkpoint's {meta['env_steps']} steps to resume, got {cfg.steps}")
+        return meta
+    if exists and not overwrite:
+        raise ConfigError("out", f"{out!r} exists and is not empty; pass --resume to continue it or --overwrite to replace it")
+    return None
+
+
+# ---------------------------------------------------------------- progress
+class Progress:
+    def __init__(self, total: int, stream=None, enabled: bool = True):
+        self.total, self.stream, self.enabled = total, stream or sys.stdout, enabled
+        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
+
+    def update(self, steps: int, ret_mean: float, ret_std: float, wall: float, extra: str = ""):
+        if not self.enabled:
+            return
+        frac = steps / max(self.total, 1)
+        text = f"{steps:>9d}/{self.total} steps  eval {ret_mean:9.2f} +- {ret_std:7.2f}  {wall:7.1f}s {extra}"
+        if self.tty:
+            bar = "#" * int(30 * frac) + "." * (30 - int(30 * frac))
+            self.stream.write(f"\r[{bar}] {100 * frac:5.1f}% {text}")
+            if steps >= self.total:
+                self.stream.write("\n")
+        else:
+            self.stream.write(text.rstrip() + "\n")
+        self.stream.flush()
+
+
+# ---------------------------------------------------------------- summary
+def summarize(rows: list, seeds: int, wall_s: float) -> dict:
+    per_seed_max, per_seed_final = [], []
+    for s in range(seeds):
+        returns = [r["eval_return"] for r in rows if r["seed"] == s]
+        per_seed_max.append(max(returns) if returns else float("nan"))
+        per_seed_final.append(returns[-1] if returns else float("nan"))
+    return {
+        "per_seed_max_eval_return": per_seed_max,
+        "max_eval_return_mean": float(np.mean(per_seed_max)),
+        "max_eval_return_std": float(np.std(per_seed_max)),
+        "per_seed_final_eval_return": per_seed_final,
+        "final_eval_return_mean": float(np.mean(per_seed_final)),
+        "final_eval_return_std": float(np.std(per_seed_final)),
+        "env_steps": max((r["env_steps"] for r in rows), default=0),
+        "wall_s": wall_s,
+    }
+
+
+def _rows_from_metrics(m: dict, seeds: int, wall_s: float) -> list:
+    rows = []
+    for s in range(seeds):
+        row = {"seed": s, "env_steps": int(m["env_steps"][s]), "updates": int(m["updates"][s]),
+               "wall_s": round(wall_s, 3)}
+        for name in ("eval_return", "eval_return_std", "train_return", *METRICS):
+            row[name] = float(m[name][s])
+        rows.append(row)
+    return rows
+
+
+def _nonfinite(m: dict) -> Optional[tuple[str, int, int]]:
+    """(quantity, seed, env_step) of the first non-finite quantity of this segment, if any."""
+    nf = np.asarray(m["nonfinite"])  # [S, W]
+    found = []
+    for s in range(nf.shape[0]):
+        for w, name in enumerate(WATCHED):
+            if nf[s, w] >= 0:
+                found.append((int(nf[s, w]), s, name))
+    if found:
+        step, seed, name = min(found)
+        return name, seed, step
+    for s in range(nf.shape[0]):
+        if not bool(m["params_finite"][s]):
+            return "parameters", s, int(m["env_steps"][s])
+        if not math.isfinite(float(m["eval_return"][s])):
+            return "eval_return", s, int(m["env_steps"][s])
+    return None
+
+
+# ---------------------------------------------------------------- the run
+def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bool = True, stream=None) -> Result:
+    cfg = validate(cfg)
+    meta = prepare_out(cfg, resume, overwrite)
+    program = Program(cfg)  # builds the environment (cheap; MJX models compile later, in jit)
+    check_memory(cfg, program.obs_size, program.act_size)
+    jax.config.update("jax_default_matmul_precision", cfg.matmul_precision)
+
+    out = cfg.out
+    mngr = None
+    if out is not None:
+        if overwrite and not resume and os.path.isdir(out):
+            shutil.rmtree(out)
+        os.makedirs(out, exist_ok=True)
+        atomic_write(os.path.join(out, "config.json"), json.dumps(cfg.to_dict(), indent=2))
+        mngr = ckpt.manager(os.path.join(out, "checkpoints"), cfg.keep)
+
+    keys = seed_keys(cfg)
+    init = jax.jit(jax.vmap(program.init))
+    segment = jax.jit(jax.vmap(program.segment), donate_argnums=0)
+
+    rows: list = []
+    wall_before = 0.0
+    if meta is not None:
+        template = jax.eval_shape(init, keys)
+        try:
+            state, meta = ckpt.restore(os.path.join(out, "checkpoints"), template)
+        except ckpt.CheckpointError as err:
+            raise ConfigError("resume", str(err)) from None
+        rows, wall_before = meta["rows"], float(meta["wall_s"])
+    else:
+        state = init(keys)
+
+    t0 = time.perf_counter()
+    wall = lambda: wall_before + time.perf_counter() - t0
+    done_steps = rows[-1]["env_steps"] if rows else 0
+    bar = Progress(cfg.steps, stream, progress)
+    last_ckpt = None
+    if mngr is not None and mngr.latest_step() is not None:
+        last_ckpt = os.path.join(out, "checkpoints", str(mngr.latest_step()))
+    ckpt_every = cfg.checkpoint_every or cfg.eval_every
+
+    while done_steps < cfg.steps:
+        state, m = segment(state)
+        m = jax.device_get(m)  # the only host sync: once per segment
+        bad = _nonfinite(m)
+        if bad is not None:
+            raise NonFiniteError(bad[0], bad[1], bad[2], last_ckpt)
+        done_steps = int(m["env_steps"][0])
+        rows.extend(_rows_from_metrics(m, cfg.seeds, wall()))
+        returns = np.asarray(m["eval_return"])
+        bar.update(done_steps, float(returns.mean()), float(returns.std()), wall())
+        if out is not None:
+            atomic_write(os.path.join(out, "metrics.csv"), _csv_text(rows))
+            if done_steps % ckpt_every == 0 or done_steps >= cfg.steps:
+                save_policy(out, state.params["policy"])
+                ckpt.save(mngr, done_steps, state, {
+                    "config": cfg.to_dict(), "env_steps": done_steps, "rows": rows, "wall_s": wall()})
+                last_ckpt = os.path.join(out, "checkpoints", str(done_steps))
+
+    summary = summarize(rows, cfg.seeds, wall())
+    if out is not None:
+        atomic_write(os.path.join(out, "summary.json"), json.dumps(summary, indent=2))
+        mngr.close()
+    return Result(cfg, rows, summary, state, program, out)
+
+
+def save_policy(out: str, policy_params) -> None:
+    atomic_write(os.path.join(out, "policy.msgpack"), serialization.to_bytes(jax.device_get(policy_params)))
+
+
+# ---------------------------------------------------------------- loading a trained agent
+class Agent:
+    """A trained policy of one seed. `act(obs, key, deterministic=False)` -> action in [-1, 1]."""
+
+    def __init__(self, program: Program, params):
+        self.program, self.params, self.policy = program, params, program.policy
+        self._act = jax.jit(self.policy.act, static_argnums=3)
+
+    def act(self, obs, key=None, deterministic: bool = False):
+        if key is None:
+            if not deterministic:
+                raise ValueError("key: a PRNG key is needed unless deterministic=True")
+            key = jax.random.PRNGKey(0)
+        return self._act(self.params, jnp.asarray(obs, jnp.float32), key, bool(deterministic))
+
+    def rollout(self, key, n: int, deterministic: bool = False):
+        """n episodes: obs [n, T+1, o], alive [n, T+1], rewards [n, T] (numpy)."""
+        fn = jax.jit(self.program.rollout, static_argnums=(2, 3))
+        return jax.device_get(fn(self.params, key, n, deterministic))
+
+
+def load(run_dir: str, seed: int = 0) -> Agent:
+    path = os.path.join(run_dir, "config.json")
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"run_dir: no config.json in {run_dir!r}")
+    with open(path) as f:
+        cfg = Config.from_dict(json.load(f))
+    if not 0 <= seed < cfg.seeds:
+        raise ValueError(f"seed: must be in [0, {cfg.seeds - 1}] for this run, got {seed}")
+    program = Program(cfg)
+    template = jax.vmap(lambda k: program.policy.init(k, program.obs_size))(seed_keys(cfg))
+    with open(os.path.join(run_dir, "policy.msgpack"), "rb") as f:
+        params = serialization.from_bytes(template, f.read())
+    return Agent(program, jax.tree_util.tree_map(lambda x: jnp.asarray(x[seed]), params))

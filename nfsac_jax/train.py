@@ -1,0 +1,307 @@
+"""The training program: `make_train(config) -> train(key)`, pure, jit-able and vmap-able over seeds.
+
+One iteration (read top to bottom in `Program.iteration`):
+    1. act: a ~ pi(.|s) (uniform random for the first `start_steps` env steps) in `num_envs` envs
+    2. step the auto-resetting environments, insert the transitions into the replay (O(num_envs))
+    3. `updates_per_iter` gradient updates in a `lax.scan`: sample a batch, critic/value, actor
+       (theta and phi), temperature, Polyak targets — one optax `multi_transform` step
+One segment = `eval_every / num_envs` iterations in a `lax.scan`, then `eval_episodes`
+deterministic episodes, all compiled. `train(key)` scans over all segments. The host runner
+(runner.py) calls the same `segment` repeatedly instead, to log, checkpoint and resume.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import optax
+from flax import struct
+
+import envs
+from nfsac_jax import losses
+from nfsac_jax import replay as replay_lib
+from nfsac_jax.config import Config, validate
+from nfsac_jax.networks import Critics
+from nfsac_jax.policy import make_policy
+
+# Quantities watched for NaN/inf, in the order of TrainState.nonfinite.
+WATCHED = ("q_loss", "pi_loss", "v_loss", "alpha")
+METRICS = ("q_loss", "pi_loss", "v_loss", "alpha", "entropy")
+
+
+@struct.dataclass
+class TrainState:
+    params: dict          # {"policy": {"theta", "phi"}, "q", ["v"], "log_alpha"}
+    target: dict          # {"q"} (q critic) | {"v"} (v critic) | {"q", "policy"} (td3)
+    opt_state: Any
+    env_state: Any        # leaves with a leading axis of num_envs
+    replay: replay_lib.Replay
+    key: jax.Array
+    env_steps: jax.Array  # int32 [], environment steps taken (over all envs of this seed)
+    updates: jax.Array    # int32 [], gradient updates applied
+    ep_return: jax.Array  # [num_envs], return of each running training episode
+    nonfinite: jax.Array  # int32 [len(WATCHED)]: env step where each went non-finite first, -1 never
+
+
+def _labels(params):
+    out = {}
+    for name, sub in params.items():
+        if name == "policy":
+            out[name] = {"theta": jax.tree_util.tree_map(lambda _: "theta", sub["theta"]),
+                         "phi": jax.tree_util.tree_map(lambda _: "phi", sub["phi"])}
+        else:
+            out[name] = jax.tree_util.tree_map(lambda _, n=name: n, sub)
+    return out
+
+
+def make_optimizer(cfg: Config) -> optax.GradientTransformation:
+    """One multi_transform: V, Q, base policy theta, flows phi and alpha each with its own rate."""
+    phi = optax.adam(cfg.lr_of("phi"))
+    if cfg.flow_weight_decay > 0:
+        phi = optax.chain(optax.add_decayed_weights(cfg.flow_weight_decay), phi)
+    groups = {
+        "theta": optax.adam(cfg.lr_of("theta")),
+        "phi": phi,
+        "q": optax.adam(cfg.lr_of("q")),
+        "v": optax.adam(cfg.lr_of("v")),
+        "log_alpha": optax.adam(cfg.lr_of("alpha")) if cfg.autotune else optax.set_to_zero(),
+    }
+    return optax.multi_transform(groups, _labels)
+
+
+class Program:
+    """Everything compiled for one config: init, iteration, segment, evaluate, rollout."""
+
+    def __init__(self, cfg: Config):
+        self.cfg = validate(cfg)
+        self.eval_env = envs.make(cfg.env, episode_length=cfg.episode_length)
+        self.train_env = envs.AutoReset(self.eval_env)
+        self.obs_size = int(self.eval_env.observation_size)
+        self.act_size = int(self.eval_env.action_size)
+        self.policy = make_policy(cfg, self.act_size)
+        self.critics = Critics(cfg.critic_hidden)
+        self.tx = make_optimizer(cfg)
+        self.target_entropy = -float(self.act_size) if cfg.target_entropy is None else float(cfg.target_entropy)
+
+    # ------------------------------------------------------------ state
+    def init(self, key) -> TrainState:
+        cfg = self.cfg
+        k_pi, k_q, k_v, k_env, key = jax.random.split(key, 5)
+        params = {
+            "policy": self.policy.init(k_pi, self.obs_size),
+            "q": self.critics.init_q(k_q, self.obs_size, self.act_size),
+            "log_alpha": jnp.log(jnp.asarray(max(cfg.alpha, 1e-8), jnp.float32)),
+        }
+        if cfg.algo == "td3":
+            target = {"q": params["q"], "policy": params["policy"]}
+        elif cfg.critic == "v":
+            params["v"] = self.critics.init_v(k_v, self.obs_size)
+            target = {"v": params["v"]}
+        else:
+            target = {"q": params["q"]}
+        env_state = jax.vmap(self.train_env.reset)(jax.random.split(k_env, cfg.num_envs))
+        return TrainState(
+            params=params,
+            target=target,
+            opt_state=self.tx.init(params),
+            env_state=env_state,
+            replay=replay_lib.init(cfg.buffer_size, self.obs_size, self.act_size),
+            key=key,
+            env_steps=jnp.zeros((), jnp.int32),
+            updates=jnp.zeros((), jnp.int32),
+            ep_return=jnp.zeros((cfg.num_envs,), jnp.float32),
+            nonfinite=jnp.full((len(WATCHED),), -1, jnp.int32),
+        )
+
+    # ------------------------------------------------------------ acting
+    def explore(self, params, obs, key):
+        """The behaviour policy's action (training)."""
+        if self.cfg.algo == "td3":
+            a = self.policy.deterministic_action(params["policy"], obs)
+            return jnp.clip(a + self.cfg.td3_explore_noise * jax.random.normal(key, a.shape), -1.0, 1.0)
+        return self.policy.sample_and_log_prob(params["policy"], obs, key)[0]
+
+    # ------------------------------------------------------------ one gradient update
+    def update(self, params, target, opt_state, num_updates, batch, key):
+        cfg, q_fn, v_fn = self.cfg, self.critics.q, self.critics.v
+        sample_fn = self.policy.sample_and_log_prob
+        k_next, k_pi = jax.random.split(key)
+
+        if cfg.algo == "td3":
+            det_fn = self.policy.deterministic_action
+            q_loss, g_q = jax.value_and_grad(losses.td3_critic_loss)(
+                params["q"], target["q"], target["policy"], batch, k_next, cfg.gamma, cfg.reward_scale,
+                cfg.td3_target_noise, cfg.td3_noise_clip, det_fn, q_fn)
+            pi_loss, g_pi = jax.value_and_grad(losses.td3_actor_loss)(params["policy"], params["q"], batch.obs, det_fn, q_fn)
+            grads = {"policy": g_pi, "q": g_q, "log_alpha": jnp.zeros(())}
+            upd, new_opt = self.tx.update(grads, opt_state, params)
+            new_params = optax.apply_updates(params, upd)
+            # Delayed policy: the actor (and the targets) move every td3_policy_delay updates only.
+            act_now = (num_updates % cfg.td3_policy_delay) == 0
+            keep = lambda new, old: jax.tree_util.tree_map(lambda n, o: jnp.where(act_now, n, o), new, old)
+            new_params = dict(new_params, policy=keep(new_params["policy"], params["policy"]))
+            inner = dict(new_opt.inner_states)
+            for group in ("theta", "phi"):
+                inner[group] = keep(new_opt.inner_states[group], opt_state.inner_states[group])
+            new_opt = new_opt._replace(inner_states=inner)
+            new_target = keep({"q": losses.polyak(target["q"], new_params["q"], cfg.tau),
+                               "policy": losses.polyak(target["policy"], new_params["policy"], cfg.tau)}, target)
+            metrics = {"q_loss": q_loss, "pi_loss": pi_loss, "v_loss": jnp.zeros(()),
+                       "alpha": jnp.zeros(()), "entropy": jnp.zeros(())}
+            return new_params, new_target, new_opt, metrics
+
+        alpha = jnp.exp(params["log_alpha"]) if cfg.autotune else jnp.asarray(cfg.alpha, jnp.float32)
+        (pi_loss, (log_prob, q_new)), g_pi = jax.value_and_grad(losses.actor_loss, has_aux=True)(
+            params["policy"], params["q"], batch.obs, k_pi, alpha, sample_fn, q_fn)
+        grads = {"policy": g_pi, "log_alpha": jnp.zeros(())}
+        v_loss = jnp.zeros(())
+        if cfg.critic == "v":
+            v_target = q_new - alpha * log_prob
+            v_loss, grads["v"] = jax.value_and_grad(losses.value_loss)(params["v"], batch.obs, v_target, v_fn)
+            q_loss, grads["q"] = jax.value_and_grad(losses.critic_loss_v)(
+                params["q"], target["v"], batch, cfg.gamma, cfg.reward_scale, q_fn, v_fn)
+        else:
+            next_action, next_log_prob = sample_fn(params["policy"], batch.next_obs, k_next)
+            q_loss, grads["q"] = jax.value_and_grad(losses.critic_loss_q)(
+                params["q"], target["q"], batch, jax.lax.stop_gradient(next_action),
+                jax.lax.stop_gradient(next_log_prob), alpha, cfg.gamma, cfg.reward_scale, q_fn)
+        if cfg.autotune:
+            grads["log_alpha"] = jax.grad(losses.alpha_loss)(params["log_alpha"], log_prob, self.target_entropy)
+        upd, new_opt = self.tx.update(grads, opt_state, params)
+        new_params = optax.apply_updates(params, upd)
+        tracked = "v" if cfg.critic == "v" else "q"
+        new_target = {tracked: losses.polyak(target[tracked], new_params[tracked], cfg.tau)}
+        metrics = {"q_loss": q_loss, "pi_loss": pi_loss, "v_loss": v_loss, "alpha": alpha,
+                   "entropy": -jnp.mean(log_prob)}
+        return new_params, new_target, new_opt, metrics
+
+    # ------------------------------------------------------------ one iteration
+    def iteration(self, state: TrainState, _=None):
+        cfg = self.cfg
+        key, k_act, k_rand, k_upd = jax.random.split(state.key, 4)
+
+        # 1. act in num_envs environments
+        obs = state.env_state.obs
+        action = jnp.where(
+            state.env_steps < cfg.start_steps,
+            jax.random.uniform(k_rand, (cfg.num_envs, self.act_size), minval=-1.0, maxval=1.0),
+            self.explore(state.params, obs, k_act),
+        )
+        env_state = jax.vmap(self.train_env.step)(state.env_state, action)
+
+        # 2. store (s, a, r, s', terminal); s' is the true next obs, terminal excludes time limits
+        done = env_state.done
+        terminal = done * (1.0 - env_state.info["truncation"])
+        replay = replay_lib.insert(state.replay, replay_lib.Transition(
+            obs, action, env_state.reward, env_state.info["final_obs"], terminal))
+        ep_return = state.ep_return + env_state.reward
+        finished_sum, finished_count = jnp.sum(ep_return * done), jnp.sum(done)
+        ep_return = ep_return * (1.0 - done)
+        env_steps = state.env_steps + cfg.num_envs
+
+        # 3. updates_per_iter gradient updates (only once the buffer holds a batch)
+        ready = replay.size >= cfg.batch_size
+
+        def one_update(carry, k):
+            params, target, opt_state, n_upd, nonfinite = carry
+            k_batch, k_loss = jax.random.split(k)
+            batch = replay_lib.sample(replay, k_batch, cfg.batch_size)
+            new = self.update(params, target, opt_state, n_upd, batch, k_loss)
+            pick = lambda a, b: jax.tree_util.tree_map(lambda x, y: jnp.where(ready, x, y), a, b)
+            params, target, opt_state = pick(new[:3], (params, target, opt_state))
+            m = new[3]
+            bad = jnp.stack([~jnp.isfinite(m[name]) for name in WATCHED]) & ready
+            nonfinite = jnp.where((nonfinite < 0) & bad, env_steps, nonfinite)
+            return (params, target, opt_state, n_upd + ready.astype(jnp.int32), nonfinite), m
+
+        carry = (state.params, state.target, state.opt_state, state.updates, state.nonfinite)
+        (params, target, opt_state, updates, nonfinite), m = jax.lax.scan(
+            one_update, carry, jax.random.split(k_upd, cfg.updates_per_iter))
+        step_metrics = {name: jnp.mean(v) for name, v in m.items()}
+        step_metrics.update(ready=ready.astype(jnp.float32), finished_sum=finished_sum,
+                            finished_count=finished_count)
+        new_state = TrainState(params, target, opt_state, env_state, replay, key, env_steps, updates,
+                               ep_return, nonfinite)
+        return new_state, step_metrics
+
+    # ------------------------------------------------------------ evaluation
+    def evaluate(self, policy_params, key):
+        """`eval_episodes` deterministic episodes in parallel: (mean return, std of returns)."""
+        n = self.cfg.eval_episodes
+        states = jax.vmap(self.eval_env.reset)(jax.random.split(key, n))
+
+        def step(carry, _):
+            s, ret, alive = carry
+            a = self.policy.deterministic_action(policy_params, s.obs)
+            s = jax.vmap(self.eval_env.step)(s, a)
+            # where, not multiply: a finished physics state may hold NaNs that must not leak.
+            ret = ret + jnp.where(alive, s.reward, 0.0)
+            alive = alive & (s.done <= 0)
+            return (s, ret, alive), None
+
+        init = (states, jnp.zeros((n,), jnp.float32), jnp.ones((n,), bool))
+        (_, returns, _), _ = jax.lax.scan(step, init, None, length=self.eval_env.episode_length)
+        return jnp.mean(returns), jnp.std(returns)
+
+    def rollout(self, policy_params, key, n: int, deterministic: bool = False):
+        """n episodes from the policy: obs [n, T+1, o], alive [n, T+1] (False after the episode ended)."""
+        k_reset, k_act = jax.random.split(key)
+        states = jax.vmap(self.eval_env.reset)(jax.random.split(k_reset, n))
+
+        def step(carry, k):
+            s, alive = carry
+            a = self.policy.act(policy_params, s.obs, k, deterministic)
+            s2 = jax.vmap(self.eval_env.step)(s, a)
+            alive2 = alive & (s.done <= 0)
+            return (s2, alive2), (s2.obs, alive2, s2.reward)
+
+        keys = jax.random.split(k_act, self.eval_env.episode_length)
+        _, (obs, alive, rewards) = jax.lax.scan(step, (states, jnp.ones((n,), bool)), keys)
+        obs = jnp.concatenate([states.obs[None], obs], axis=0).swapaxes(0, 1)
+        alive = jnp.concatenate([jnp.ones((1, n), bool), alive], axis=0).swapaxes(0, 1)
+        return obs, alive, rewards.swapaxes(0, 1)
+
+    # ------------------------------------------------------------ one segment
+    def segment(self, state: TrainState):
+        """`iters_per_segment` iterations, then an evaluation. Returns (state, metrics of scalars)."""
+        state, m = jax.lax.scan(self.iteration, state, None, length=self.cfg.iters_per_segment)
+        key, k_eval = jax.random.split(state.key)
+        state = state.replace(key=key)
+        eval_return, eval_std = self.evaluate(state.params["policy"], k_eval)
+        ready = m["ready"]
+        denom = jnp.maximum(jnp.sum(ready), 1.0)
+        out = {name: jnp.sum(m[name] * ready) / denom for name in METRICS}
+        out.update(
+            env_steps=state.env_steps,
+            updates=state.updates,
+            eval_return=eval_return,
+            eval_return_std=eval_std,
+            train_return=jnp.sum(m["finished_sum"]) / jnp.maximum(jnp.sum(m["finished_count"]), 1.0),
+            train_episodes=jnp.sum(m["finished_count"]),
+            params_finite=jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(state.params)])),
+            nonfinite=state.nonfinite,
+        )
+        return state, out
+
+
+def build(cfg: Config) -> Program:
+    return Program(cfg)
+
+
+def make_train(cfg: Config):
+    """`train(key) -> (final TrainState, metrics stacked over segments)`; pure: jit and vmap it."""
+    program = build(cfg)
+
+    def train(key):
+        state = program.init(key)
+        return jax.lax.scan(lambda s, _: program.segment(s), state, None, length=program.cfg.num_segments)
+
+    train.program = program
+    return train
+
+
+def seed_keys(cfg: Config):
+    """One key per seed, by fold_in: seed i's run does not depend on how many seeds run with it."""
+    base = jax.random.PRNGKey(cfg.seed)
+    return jax.vmap(lambda i: jax.random.fold_in(base, i))(jnp.arange(cfg.seeds))
