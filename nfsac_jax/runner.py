@@ -32,7 +32,7 @@ from flax import serialization
 
 from nfsac_jax import checkpoint as ckpt
 from nfsac_jax.config import RESUMABLE_FIELDS, Config, ConfigError, replay_bytes, validate
-from nfsac_jax.train import METRICS, WATCHED, Program, seed_keys
+from nfsac_jax.trainer import METRICS, WATCHED, Program, seed_keys
 
 CSV_COLUMNS = ("seed", "env_steps", "eval_return", "eval_return_std", "train_return", *METRICS, "updates", "wall_s")
 

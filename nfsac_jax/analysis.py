@@ -1,0 +1,505 @@
+"""Policy-shape statistics for SAC-NF.
+
+Implements the measurements of the supplementary section "Assessing the shape of SAC-NF and its
+multimodality" (Mazoure et al. 2019):
+
+* the gap statistic of Tibshirani, Walther & Hastie (2001) for k-means, per state, on actions
+  sampled from pi(.|s) (paper: 250 actions per state, 500 states, gap differences k1-k2 and k1-k10);
+* per-dimension skewness and excess kurtosis of the same samples;
+* the KL divergence between the standardised policy (zero mean, unit variance per state and per
+  dimension) and N(0, I), by Monte Carlo with the flow's exact log-density (paper: 500 samples,
+  1,000 states).
+
+Everything numerical is written in JAX, traces under ``jax.jit`` and works on leading batch axes
+(one batch element = one state). ``policy_shape_report`` glues it together for a trainer's policy.
+
+Conventions
+-----------
+Sample arrays have shape ``[..., n, d]``: leading axes index states, ``n`` indexes samples (actions)
+and ``d`` action dimensions. Moments use the biased (population, ``1/n``) estimators unless
+``bias=False`` is asked for, matching ``scipy.stats.skew`` / ``scipy.stats.kurtosis`` defaults.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from typing import Any, Callable, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import lax
+
+__all__ = [
+    "count_params",
+    "kmeans_wk",
+    "gap_statistic",
+    "gap_differences",
+    "skewness",
+    "excess_kurtosis",
+    "shape_moments",
+    "kl_to_standard_normal",
+    "mean_kl_to_standard_normal",
+    "policy_shape_report",
+]
+
+_LOG_FLOOR = 1e-30  # W_k floor before the log (W_k = 0 when every point is its own centroid)
+
+
+# --------------------------------------------------------------------------------------------------
+# Parameters
+# --------------------------------------------------------------------------------------------------
+def count_params(params: Any) -> int:
+    """Total number of scalars in a pytree of arrays (Python scalars count as one)."""
+    return int(sum(int(np.prod(np.shape(leaf), dtype=np.int64)) for leaf in jax.tree_util.tree_leaves(params)))
+
+
+# --------------------------------------------------------------------------------------------------
+# k-means (fixed max-k centroid array with masking, so one compiled function serves every k)
+# --------------------------------------------------------------------------------------------------
+def _as_float(x: Any) -> jax.Array:
+    x = jnp.asarray(x)
+    if not jnp.issubdtype(x.dtype, jnp.floating):
+        x = x.astype(jnp.float32)
+    return x
+
+
+def _uniform(key: jax.Array, shape: tuple, dtype) -> jax.Array:
+    """U[0, 1) of ``shape``, drawn flat and reshaped (multi-dimensional draws compile much slower)."""
+    return jax.random.uniform(key, (int(np.prod(shape)),), dtype).reshape(shape)
+
+
+def _kmeanspp_init(u: jax.Array, x: jax.Array) -> jax.Array:
+    """k-means++ seeding of ``k_max = u.shape[0]`` centroids [k_max, d] from the rows of x [n, d].
+
+    ``u`` [k_max] are uniforms in [0, 1): the first centroid is row floor(u_0 n), centroid i is drawn
+    with probability proportional to D^2 (squared distance to the nearest chosen centroid) by
+    inverting the cumulative D^2 at u_i. Centroid i depends only on centroids < i, so the first k
+    rows are a k-means++ seeding for k. (All randomness comes in through ``u``: one PRNG call per
+    gap statistic instead of one per seeding keeps XLA compile times low.)
+    """
+    n, d = x.shape
+    k_max = u.shape[0]
+    first = jnp.clip((u[0] * n).astype(jnp.int32), 0, n - 1)
+    c0 = x[first]
+    cents = jnp.zeros((k_max, d), x.dtype).at[0].set(c0)
+    d2 = jnp.sum((x - c0) ** 2, axis=-1)
+
+    def body(i, carry):
+        cents, d2 = carry
+        cdf = jnp.cumsum(d2)
+        tot = cdf[-1]
+        by_d2 = jnp.sum(cdf <= u[i] * tot).astype(jnp.int32)  # inverse CDF (never picks d2 == 0)
+        idx = jnp.where(tot > 0, by_d2, (u[i] * n).astype(jnp.int32))  # all points coincide
+        c = x[jnp.clip(idx, 0, n - 1)]
+        return cents.at[i].set(c), jnp.minimum(d2, jnp.sum((x - c) ** 2, axis=-1))
+
+    cents, _ = lax.fori_loop(1, k_max, body, (cents, d2))
+    return cents
+
+
+def _lloyd_wk(x: jax.Array, cents: jax.Array, valid: jax.Array, n_iter: int) -> jax.Array:
+    """Run ``n_iter`` Lloyd steps with the centroids where ``valid`` is True; return W_k.
+
+    W_k is the within-cluster sum of squared distances to the cluster means of the final partition
+    (= sum over clusters of pairwise squared distances / (2 n_r)).
+    """
+    k_max = cents.shape[0]
+    x2 = jnp.sum(x * x, axis=-1)
+
+    def assign(c):
+        d2 = x2[:, None] - 2.0 * (x @ c.T) + jnp.sum(c * c, axis=-1)[None, :]
+        return jnp.argmin(jnp.where(valid[None, :], d2, jnp.inf), axis=-1)
+
+    def update(c, a):
+        oh = jax.nn.one_hot(a, k_max, dtype=x.dtype)
+        counts = jnp.sum(oh, axis=0)
+        means = (oh.T @ x) / jnp.maximum(counts, 1.0)[:, None]
+        return jnp.where(counts[:, None] > 0, means, c)  # empty clusters keep their centroid
+
+    c = lax.fori_loop(0, n_iter, lambda _, c: update(c, assign(c)), cents)
+    a = assign(c)
+    c = update(c, a)
+    return jnp.sum((x - c[a]) ** 2)
+
+
+def _kmeans_wk_u(x: jax.Array, k: Any, u: jax.Array, n_iter: int) -> jax.Array:
+    """min over restarts r of W_k, seeding restart r with the uniforms ``u[r]`` ([R, k_max])."""
+    valid = jnp.arange(u.shape[-1]) < k
+    return jnp.min(jax.vmap(lambda ur: _lloyd_wk(x, _kmeanspp_init(ur, x), valid, n_iter))(u))
+
+
+def kmeans_wk(x: jax.Array, k: Any, key: jax.Array, *, k_max: int | None = None, n_iter: int = 25,
+              n_restarts: int = 3) -> jax.Array:
+    """Best (smallest) within-cluster sum of squares W_k of k-means on ``x`` [n, d].
+
+    k-means++ seeding, ``n_iter`` Lloyd iterations under ``lax.fori_loop``, ``n_restarts`` restarts.
+    ``k`` may be a traced integer when ``k_max`` (static, >= k) is given: centroids live in a
+    [k_max, d] array and those with index >= k are masked out.
+    """
+    if k_max is None:
+        k_max = int(k)
+    return _kmeans_wk_jit(_as_float(x), k, key, k_max=int(k_max), n_iter=int(n_iter), n_restarts=int(n_restarts))
+
+
+@functools.partial(jax.jit, static_argnames=("k_max", "n_iter", "n_restarts"))
+def _kmeans_wk_jit(x, k, key, *, k_max, n_iter, n_restarts):
+    return _kmeans_wk_u(x, k, _uniform(key, (n_restarts, k_max), x.dtype), n_iter)
+
+
+# --------------------------------------------------------------------------------------------------
+# Gap statistic
+# --------------------------------------------------------------------------------------------------
+def _reference_sets(x: jax.Array, u: jax.Array, reference: str) -> jax.Array:
+    """Uniform reference sets [B, n, d] over the bounding box of ``x`` (centred) from U[0,1) ``u``.
+
+    ``reference="uniform"``: box of the original features (Tibshirani et al. method (a));
+    ``reference="pca"``: box of the principal components, rotated back (method (b)).
+    """
+    if reference == "uniform":
+        lo, hi = jnp.min(x, axis=0), jnp.max(x, axis=0)
+        return lo + (hi - lo) * u
+    if reference == "pca":
+        _, _, vt = jnp.linalg.svd(x, full_matrices=False)  # x is already centred
+        xp = x @ vt.T
+        lo, hi = jnp.min(xp, axis=0), jnp.max(xp, axis=0)
+        return (lo + (hi - lo) * u) @ vt
+    raise ValueError(f"reference must be 'uniform' or 'pca', got {reference!r}")
+
+
+def _best_k(gap: jax.Array, s: jax.Array, ks: jax.Array) -> jax.Array:
+    """Smallest k (in the order of ``ks``) with gap(k) >= gap(k+) - s(k+), k+ the next entry of ks.
+
+    When no k qualifies the largest k is returned. Works on leading batch axes.
+    """
+    if gap.shape[-1] == 1:
+        return jnp.broadcast_to(ks[0], gap.shape[:-1])
+    cond = gap[..., :-1] >= gap[..., 1:] - s[..., 1:]
+    idx = jnp.where(jnp.any(cond, axis=-1), jnp.argmax(cond, axis=-1), ks.shape[0] - 1)
+    return ks[idx]
+
+
+def _gap_single(x, key, ks, n_refs, n_iter, n_restarts, reference):
+    """Gap statistic of one sample ``x`` [n, d]; ``ks`` a static tuple."""
+    x = x - jnp.mean(x, axis=0)  # translation invariant; keeps the distance expansion accurate
+    n, d = x.shape
+    u_shape = (n_refs + 1, len(ks), n_restarts, max(ks))
+    n_ref_u, n_init_u = n_refs * n * d, int(np.prod(u_shape))
+    u_all = jax.random.uniform(key, (n_ref_u + n_init_u,), x.dtype)  # all randomness in one draw
+    refs = _reference_sets(x, u_all[:n_ref_u].reshape(n_refs, n, d), reference)
+    data = jnp.concatenate([x[None], refs], axis=0)
+    ks_arr = jnp.asarray(ks, jnp.int32)
+    u = u_all[n_ref_u:].reshape(u_shape)
+
+    def log_wks(xx, uu):
+        wk = jax.vmap(lambda k, uk: _kmeans_wk_u(xx, k, uk, n_iter))(ks_arr, uu)
+        return jnp.log(jnp.maximum(wk, _LOG_FLOOR))
+
+    logw = jax.vmap(log_wks)(data, u)  # [B+1, K]
+    log_wk, log_ref = logw[0], logw[1:]
+    ref_mean = jnp.mean(log_ref, axis=0)
+    gap = ref_mean - log_wk
+    s = jnp.std(log_ref, axis=0) * math.sqrt(1.0 + 1.0 / n_refs)  # sd with 1/B, as in the paper
+    return gap, s, _best_k(gap, s, ks_arr), log_wk, ref_mean
+
+
+_STATIC = ("ks", "n_refs", "n_iter", "n_restarts", "reference")
+
+
+@functools.partial(jax.jit, static_argnames=_STATIC)
+def _gap_one_jit(x, key, *, ks, n_refs, n_iter, n_restarts, reference):
+    return _gap_single(x, key, ks, n_refs, n_iter, n_restarts, reference)
+
+
+@functools.partial(jax.jit, static_argnames=_STATIC + ("batch_size",))
+def _gap_many_jit(xs, keys, *, ks, n_refs, n_iter, n_restarts, reference, batch_size):
+    f = lambda a: _gap_single(a[0], a[1], ks, n_refs, n_iter, n_restarts, reference)
+    return lax.map(f, (xs, keys), batch_size=batch_size)
+
+
+def gap_statistic(x: Any, ks: Sequence[int] = range(1, 11), key: jax.Array | None = None,
+                  n_refs: int = 10, n_iter: int = 25, *, n_restarts: int = 3, reference: str = "uniform",
+                  batch_size: int = 8) -> dict:
+    """Gap statistic (Tibshirani, Walther & Hastie 2001) of k-means on ``x``.
+
+    x: [n, d] or batched [..., n, d] (one batch element per state).
+    ks: strictly increasing cluster counts (>= 1, <= n). key: PRNG key (default PRNGKey(0)); for
+    batched input state i (row-major over the leading axes) uses ``jax.random.split(key, S)[i]``,
+    so a batched call equals per-state calls with those keys.
+
+    W_k is the best within-cluster sum of squares over ``n_restarts`` k-means++ restarts of
+    ``n_iter`` Lloyd iterations; the B = ``n_refs`` reference sets are uniform over the data's
+    bounding box (``reference="pca"``: over the box of its principal components).
+      gap(k) = mean_b log W*_kb - log W_k,   s(k) = sd_k sqrt(1 + 1/B)  (sd_k with 1/B),
+      best_k = smallest k with gap(k) >= gap(k+) - s(k+), k+ the next entry of ``ks``
+               (the largest k when none qualifies).
+
+    Returns a dict with ``k`` (numpy [K]), ``gap`` and ``s`` ([..., K]), ``best_k`` (Python int
+    for unbatched input outside jit, else an int array [...]), plus ``log_wk`` and
+    ``log_wk_ref`` (mean_b log W*_kb), both [..., K]. Batched input is processed with ``lax.map``
+    in vmapped chunks of ``batch_size`` states, so memory stays bounded.
+    """
+    ks = tuple(int(k) for k in ks)
+    x = _as_float(x)
+    if x.ndim < 2:
+        raise ValueError(f"x must be [..., n, d], got shape {x.shape}")
+    n = x.shape[-2]
+    if not ks or ks[0] < 1 or any(b <= a for a, b in zip(ks, ks[1:])) or ks[-1] > n:
+        raise ValueError(f"ks must be strictly increasing in [1, n={n}], got {ks}")
+    if n_refs < 1:
+        raise ValueError("n_refs must be >= 1")
+    if key is None:
+        key = jax.random.PRNGKey(0)
+    static = dict(ks=ks, n_refs=int(n_refs), n_iter=int(n_iter), n_restarts=int(n_restarts),
+                  reference=reference)
+    if x.ndim == 2:
+        gap, s, best, log_wk, log_ref = _gap_one_jit(x, key, **static)
+        best_k = best if isinstance(best, jax.core.Tracer) else int(best)
+    else:
+        lead = x.shape[:-2]
+        n_states = int(np.prod(lead))
+        xs = x.reshape((n_states,) + x.shape[-2:])
+        keys = jax.random.split(key, n_states)
+        gap, s, best, log_wk, log_ref = _gap_many_jit(
+            xs, keys, batch_size=max(1, min(int(batch_size), n_states)), **static)
+        gap, s, log_wk, log_ref = (a.reshape(lead + (len(ks),)) for a in (gap, s, log_wk, log_ref))
+        best_k = best.reshape(lead)
+    return {"k": np.asarray(ks), "gap": gap, "s": s, "best_k": best_k, "log_wk": log_wk,
+            "log_wk_ref": log_ref}
+
+
+def gap_differences(result: dict) -> dict:
+    """Gap differences relative to k = 1, as reported in the paper.
+
+    Sign convention: ``diff_k = gap(k) - gap(1)``, so that (as in the paper's "differences between
+    GS values for k=1 and k=2, and between k=1 and k=10", where a higher difference means more
+    likely to have more than one mode) a positive value favours k clusters over one and a
+    unimodal sample gives a value near zero or negative. ``result`` is a ``gap_statistic`` output
+    (``k`` must contain 1); batched results give arrays over the leading axes.
+
+    Returns ``{"k": ks, "diff": [..., K] (gap(k) - gap(1) for every k)}`` plus ``"k1_k2"`` =
+    gap(2) - gap(1) and ``"k1_k10"`` = gap(10) - gap(1) when those k were computed.
+    """
+    ks = [int(k) for k in np.asarray(result["k"])]
+    if 1 not in ks:
+        raise ValueError("gap differences need k = 1 among the computed ks")
+    gap = jnp.asarray(result["gap"])
+    i1 = ks.index(1)
+    diff = gap - gap[..., i1:i1 + 1]
+    out = {"k": np.asarray(ks), "diff": diff}
+    for name, k in (("k1_k2", 2), ("k1_k10", 10)):
+        if k in ks:
+            out[name] = diff[..., ks.index(k)]
+    return out
+
+
+# --------------------------------------------------------------------------------------------------
+# Moments
+# --------------------------------------------------------------------------------------------------
+def _central_moments(x: jax.Array):
+    """Per-dimension central moments over the sample axis (-2): (m2, m3, m4, scale2, n)."""
+    x = _as_float(x)
+    mu = jnp.mean(x, axis=-2, keepdims=True)
+    dx = x - mu
+    dx2 = dx * dx
+    m2 = jnp.mean(dx2, axis=-2)
+    m3 = jnp.mean(dx2 * dx, axis=-2)
+    m4 = jnp.mean(dx2 * dx2, axis=-2)
+    scale2 = jnp.mean(x * x, axis=-2)
+    return m2, m3, m4, scale2, x.shape[-2]
+
+
+def _degenerate(m2, scale2):
+    """Dimensions whose variance is at round-off level (constant samples)."""
+    eps = jnp.finfo(m2.dtype).eps
+    return m2 <= (32.0 * eps) ** 2 * scale2 + jnp.finfo(m2.dtype).tiny
+
+
+def skewness(x: Any, bias: bool = True) -> jax.Array:
+    """Per-dimension skewness over the sample axis: x [..., n, d] -> [..., d].
+
+    g1 = m3 / m2^{3/2} (biased, scipy.stats.skew default); ``bias=False`` gives the adjusted
+    Fisher-Pearson G1 = g1 sqrt(n (n-1)) / (n-2). Constant dimensions give 0.
+    """
+    m2, m3, _, scale2, n = _central_moments(x)
+    bad = _degenerate(m2, scale2)
+    g1 = jnp.where(bad, 0.0, m3 / jnp.where(bad, 1.0, m2) ** 1.5)
+    if not bias:
+        if n < 3:
+            raise ValueError("unbiased skewness needs n >= 3")
+        g1 = g1 * math.sqrt(n * (n - 1)) / (n - 2)
+    return g1
+
+
+def excess_kurtosis(x: Any, bias: bool = True) -> jax.Array:
+    """Per-dimension excess kurtosis over the sample axis: x [..., n, d] -> [..., d].
+
+    g2 = m4 / m2^2 - 3 (biased, scipy.stats.kurtosis default); ``bias=False`` gives
+    G2 = ((n+1) g2 + 6) (n-1) / ((n-2)(n-3)). 0 for a Gaussian, -1.2 for a uniform, -> -2 for a
+    symmetric two-spike mixture. Constant dimensions give 0.
+    """
+    m2, _, m4, scale2, n = _central_moments(x)
+    bad = _degenerate(m2, scale2)
+    g2 = jnp.where(bad, 0.0, m4 / jnp.where(bad, 1.0, m2) ** 2 - 3.0)
+    if not bias:
+        if n < 4:
+            raise ValueError("unbiased excess kurtosis needs n >= 4")
+        g2 = jnp.where(bad, 0.0, ((n + 1) * g2 + 6.0) * (n - 1) / ((n - 2) * (n - 3)))
+    return g2
+
+
+def shape_moments(x: Any, bias: bool = True) -> dict:
+    """Skewness and excess kurtosis of x [..., n, d].
+
+    Returns ``skewness`` and ``excess_kurtosis`` per state and dimension ([..., d]) and the paper's
+    averaged figures ``mean_skewness`` / ``mean_excess_kurtosis`` (mean over dimensions and over
+    all leading state axes; scalars).
+    """
+    sk = skewness(x, bias)
+    ku = excess_kurtosis(x, bias)
+    return {"skewness": sk, "excess_kurtosis": ku, "mean_skewness": jnp.mean(sk),
+            "mean_excess_kurtosis": jnp.mean(ku)}
+
+
+# --------------------------------------------------------------------------------------------------
+# KL of the standardised policy to N(0, I)
+# --------------------------------------------------------------------------------------------------
+def kl_to_standard_normal(samples: Any, log_probs: Any, eps: float = 1e-6) -> jax.Array:
+    """Monte-Carlo KL(pi' || N(0, I)) of the standardised policy, per state.
+
+    samples: [..., n, d] actions a ~ pi(.|s); log_probs: [..., n] exact log pi(a|s).
+    Each state's samples are standardised with their sample moments, a' = (a - mean) / std
+    (per dimension, std with 1/n, floored at ``eps``); the density of a' is
+    log pi'(a') = log pi(a) + sum_j log std_j, and
+      KL = mean_n [log pi'(a') - log N(a'; 0, I)]                        -> [...]
+    (>= 0 in expectation; 0 iff pi is Gaussian with a diagonal covariance). Since the a' have unit
+    sample variance this equals H(N(0, diag std^2)) - H_MC(pi).
+    """
+    a = _as_float(samples)
+    lp = jnp.asarray(log_probs, a.dtype)
+    if lp.shape != a.shape[:-1]:
+        raise ValueError(f"log_probs shape {lp.shape} must be samples.shape[:-1] = {a.shape[:-1]}")
+    d = a.shape[-1]
+    mean = jnp.mean(a, axis=-2, keepdims=True)
+    std = jnp.sqrt(jnp.mean((a - mean) ** 2, axis=-2, keepdims=True))
+    std = jnp.maximum(std, eps)
+    z = (a - mean) / std
+    log_pi_std = lp + jnp.sum(jnp.log(std), axis=-1)
+    log_normal = -0.5 * jnp.sum(z * z, axis=-1) - 0.5 * d * math.log(2.0 * math.pi)
+    return jnp.mean(log_pi_std - log_normal, axis=-1)
+
+
+def mean_kl_to_standard_normal(samples: Any, log_probs: Any, eps: float = 1e-6) -> jax.Array:
+    """State-averaged ``kl_to_standard_normal`` (the paper's E_s[KL]); a scalar."""
+    return jnp.mean(kl_to_standard_normal(samples, log_probs, eps))
+
+
+# --------------------------------------------------------------------------------------------------
+# Report
+# --------------------------------------------------------------------------------------------------
+@jax.jit
+def _moments_kernel(a):
+    return skewness(a), excess_kurtosis(a)
+
+
+_kl_kernel = jax.jit(kl_to_standard_normal)
+
+
+def _chunks(idx: np.ndarray, size: int):
+    """Yield (chunk indices padded to ``size`` by repeating the last one, number of real entries)."""
+    for start in range(0, len(idx), size):
+        part = idx[start:start + size]
+        m = len(part)
+        if m < size:
+            part = np.concatenate([part, np.full(size - m, part[-1], part.dtype)])
+        yield part, m
+
+
+def policy_shape_report(sample_fn: Callable[[Any, jax.Array, int], tuple], states: Any, key: jax.Array,
+                        n_gap_states: int = 500, n_gap_actions: int = 250, n_kl_states: int = 1000,
+                        n_kl_samples: int = 500, ks: Sequence[int] = tuple(range(1, 11)), *,
+                        n_refs: int = 10, n_iter: int = 25, n_restarts: int = 3,
+                        reference: str = "uniform", gap_chunk: int = 50, kl_chunk: int = 250) -> dict:
+    """Shape analysis of a policy, as in the paper's supplementary, as a flat dict of Python floats.
+
+    sample_fn(states [S, ...], key, n) -> (actions [S, n, d], log_probs [S, n]), exact log pi.
+    states: array (or pytree of arrays) with a leading axis of N observed states.
+
+    Up to ``n_gap_states`` states (sampled without replacement) get ``n_gap_actions`` actions each:
+    gap statistic per state over ``ks`` and skewness / excess kurtosis of those same samples. Up to
+    ``n_kl_states`` states get ``n_kl_samples`` actions for the KL of the standardised policy to
+    N(0, I). States are processed in chunks of ``gap_chunk`` / ``kl_chunk`` (the last chunk padded
+    to the same size, so ``sample_fn`` and the kernels compile once).
+
+    Keys (every value a finite Python float when the policy is non-degenerate):
+      gap_mean_k{k}: mean gap(k) over states; gap_diff_k1_k{k}: mean of gap(k) - gap(1) (the paper's
+      "k1-k2", "k1-k10"; higher = more modes; only when 1 is in ks); gap_best_k_mean: mean best k;
+      gap_frac_multimodal: fraction of states with best_k >= 2; skewness, excess_kurtosis: mean over
+      dimensions and states; abs_skewness: mean |skewness|; kl_to_standard_normal (mean over states),
+      kl_to_standard_normal_std (sd over states); n_gap_states, n_gap_actions, n_kl_states,
+      n_kl_samples: the sizes actually used.
+    """
+    ks = tuple(int(k) for k in ks)
+    leaves = jax.tree_util.tree_leaves(states)
+    if not leaves:
+        raise ValueError("states is empty")
+    n_total = int(np.shape(leaves[0])[0])
+    k_gsel, k_ksel, k_gsamp, k_ksamp, k_gap = jax.random.split(key, 5)
+
+    def pick(k, m):
+        m = min(int(m), n_total)
+        return np.asarray(jax.random.permutation(k, n_total))[:m], m
+
+    def take(idx):
+        return jax.tree_util.tree_map(lambda s: jnp.asarray(s)[idx], states)
+
+    out: dict[str, float] = {}
+
+    # gap statistic + moments on the same samples
+    gap_idx, m_gap = pick(k_gsel, n_gap_states)
+    gaps, bests, sks, kus = [], [], [], []
+    size = max(1, min(int(gap_chunk), m_gap))
+    for c, (idx, m) in enumerate(_chunks(gap_idx, size)):
+        actions, _ = sample_fn(take(idx), jax.random.fold_in(k_gsamp, c), int(n_gap_actions))
+        actions = _as_float(actions)
+        g = gap_statistic(actions, ks, key=jax.random.fold_in(k_gap, c), n_refs=n_refs, n_iter=n_iter,
+                          n_restarts=n_restarts, reference=reference, batch_size=min(8, size))
+        sk, ku = _moments_kernel(actions)
+        gaps.append(np.asarray(g["gap"])[:m])
+        bests.append(np.asarray(g["best_k"])[:m])
+        sks.append(np.asarray(sk)[:m])
+        kus.append(np.asarray(ku)[:m])
+    gap = np.concatenate(gaps, 0).astype(np.float64)     # [m_gap, K]
+    best = np.concatenate(bests, 0).astype(np.float64)   # [m_gap]
+    for j, k in enumerate(ks):
+        out[f"gap_mean_k{k}"] = float(gap[:, j].mean())
+    if 1 in ks:
+        j1 = ks.index(1)
+        for j, k in enumerate(ks):
+            if k != 1:
+                out[f"gap_diff_k1_k{k}"] = float((gap[:, j] - gap[:, j1]).mean())
+    out["gap_best_k_mean"] = float(best.mean())
+    out["gap_frac_multimodal"] = float((best >= 2).mean())
+    sk = np.concatenate(sks, 0).astype(np.float64)
+    ku = np.concatenate(kus, 0).astype(np.float64)
+    out["skewness"] = float(sk.mean())
+    out["abs_skewness"] = float(np.abs(sk).mean())
+    out["excess_kurtosis"] = float(ku.mean())
+
+    # KL of the standardised policy to N(0, I)
+    kl_idx, m_kl = pick(k_ksel, n_kl_states)
+    kls = []
+    size = max(1, min(int(kl_chunk), m_kl))
+    for c, (idx, m) in enumerate(_chunks(kl_idx, size)):
+        actions, log_probs = sample_fn(take(idx), jax.random.fold_in(k_ksamp, c), int(n_kl_samples))
+        kls.append(np.asarray(_kl_kernel(_as_float(actions), jnp.asarray(log_probs)))[:m])
+    kl = np.concatenate(kls, 0).astype(np.float64)
+    out["kl_to_standard_normal"] = float(kl.mean())
+    out["kl_to_standard_normal_std"] = float(kl.std())
+
+    out["n_gap_states"] = float(m_gap)
+    out["n_gap_actions"] = float(n_gap_actions)
+    out["n_kl_states"] = float(m_kl)
+    out["n_kl_samples"] = float(n_kl_samples)
+    return out

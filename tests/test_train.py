@@ -1,0 +1,107 @@
+"""The compiled training program: determinism, seeds, vmap, stored transitions, resume."""
+import json
+import os
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import envs
+from nfsac_jax.config import resolve
+from nfsac_jax.runner import run
+from nfsac_jax.trainer import build, make_train, seed_keys
+
+TINY = dict(steps=200, eval_every=100, seeds=2, batch_size=32, buffer_size=500, start_steps=50,
+            critic_hidden=(16, 16), eval_episodes=2)
+
+
+def tiny(**kw):
+    return resolve("four_goals-sacnf", **{**TINY, **kw})
+
+
+def test_pure_train_vmaps_over_seeds_and_repeats():
+    cfg = tiny(flows=2)
+    train = jax.jit(jax.vmap(make_train(cfg)))
+    keys = seed_keys(cfg)
+    state1, m1 = train(keys)
+    state2, m2 = train(keys)
+    assert m1["eval_return"].shape == (cfg.seeds, cfg.num_segments)
+    np.testing.assert_array_equal(m1["eval_return"], m2["eval_return"])  # equal keys repeat
+    assert not np.allclose(m1["q_loss"][0], m1["q_loss"][1])  # different seeds differ
+    assert np.all(m1["env_steps"][:, -1] == cfg.steps)
+    assert np.all(m1["nonfinite"] == -1)
+
+
+def test_seed_i_does_not_depend_on_number_of_seeds():
+    cfg2, cfg1 = tiny(), tiny(seeds=1)
+    _, m2 = jax.jit(jax.vmap(make_train(cfg2)))(seed_keys(cfg2))
+    _, m1 = jax.jit(jax.vmap(make_train(cfg1)))(seed_keys(cfg1))
+    np.testing.assert_allclose(m1["eval_return"][0], m2["eval_return"][0], rtol=1e-5, atol=1e-5)
+
+
+def test_replay_stores_true_next_obs_and_terminal_flags():
+    # Pitfall with random actions: pit deaths are terminal, time-limit ends are not.
+    cfg = resolve("pitfall-sac", steps=400, eval_every=400, seeds=1, num_envs=4, start_steps=400,
+                  batch_size=32, buffer_size=400, critic_hidden=(8,), eval_episodes=1)
+    p = build(cfg)
+    state = jax.jit(p.init)(jax.random.PRNGKey(3))
+    state, _ = jax.jit(p.segment)(state)
+    data = jax.device_get(state.replay.data)
+    task = p.eval_env.unwrapped
+    in_pit = np.asarray(jax.vmap(task.in_pit)(jnp.asarray(data.next_obs)))
+    np.testing.assert_array_equal(data.terminal > 0, in_pit)
+    assert data.terminal.sum() > 0
+    # next_obs is the position one move of at most max_step away, never the reset start point
+    step = np.linalg.norm(data.next_obs - data.obs, axis=-1)
+    assert step.max() <= task.max_step * np.sqrt(2) + 1e-5
+
+
+def test_gaussian_v_critic_td3_and_autotune_run():
+    for kw in (dict(policy="gaussian"), dict(critic="v"), dict(autotune=True, policy="planar"),
+               dict(algo="td3", policy="gaussian"), dict(policy="iaf", flows=2, base="average")):
+        cfg = tiny(seeds=1, steps=100, **kw)
+        _, m = jax.jit(jax.vmap(make_train(cfg)))(seed_keys(cfg))
+        assert np.all(np.isfinite(m["q_loss"])) and np.all(m["nonfinite"] == -1), kw
+        if kw.get("autotune"):
+            assert float(m["alpha"][0, -1]) != pytest.approx(cfg.alpha)
+
+
+def test_resume_equals_uninterrupted_run(tmp_path):
+    cfg_full = tiny(steps=300, out=str(tmp_path / "full"))
+    run(cfg_full, progress=False)
+    part = str(tmp_path / "part")
+    run(tiny(steps=100, out=part), progress=False)
+    run(tiny(steps=300, out=part), resume=True, progress=False)  # resume and extend 100 -> 300
+    cols = lambda path: [{k: v for k, v in r.items() if k != "wall_s"}
+                         for r in __import__("csv").DictReader(open(os.path.join(path, "metrics.csv")))]
+    assert cols(part) == cols(str(tmp_path / "full"))
+    summary = json.load(open(os.path.join(part, "summary.json")))
+    assert summary["env_steps"] == 300 and len(summary["per_seed_max_eval_return"]) == 2
+    cfg = json.load(open(os.path.join(part, "config.json")))
+    assert cfg["steps"] == 300 and cfg["flows"] == 4
+
+
+def test_runner_matches_pure_train():
+    cfg = tiny()
+    result = run(cfg, progress=False)
+    _, m = jax.jit(jax.vmap(make_train(cfg)))(seed_keys(cfg))
+    last = [r["eval_return"] for r in result.rows if r["env_steps"] == cfg.steps]
+    np.testing.assert_allclose(last, m["eval_return"][:, -1], rtol=1e-5, atol=1e-5)
+
+
+def test_load_agent_acts(tmp_path):
+    import nfsac_jax
+
+    out = str(tmp_path / "run")
+    nfsac_jax.train("four_goals-sacnf", **{**TINY, "out": out})
+    agent = nfsac_jax.load(out, seed=1)
+    obs = jnp.zeros((3, 2))
+    a = agent.act(obs, jax.random.PRNGKey(0))
+    assert a.shape == (3, 2) and bool(jnp.all(jnp.abs(a) <= 1))
+    d1 = agent.act(obs, deterministic=True)
+    np.testing.assert_array_equal(d1, agent.act(obs, jax.random.PRNGKey(5), deterministic=True))
+    obs_t, alive, rewards = agent.rollout(jax.random.PRNGKey(1), 4)
+    assert obs_t.shape == (4, envs.make("four_goals").episode_length + 1, 2)
+    with pytest.raises(ValueError, match="seed"):
+        nfsac_jax.load(out, seed=2)
