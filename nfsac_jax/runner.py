@@ -83,14 +83,20 @@ def _csv_text(rows) -> str:
 
 
 def _check_writable(folder: str) -> None:
+    """Prove the output can be created: make (and remove) a probe folder in the deepest existing
+    ancestor. os.access alone is not enough (root passes it on read-only or virtual filesystems)."""
     probe = os.path.abspath(folder)
     while not os.path.exists(probe):
         parent = os.path.dirname(probe)
         if parent == probe:
             break
         probe = parent
-    if not os.path.isdir(probe) or not os.access(probe, os.W_OK | os.X_OK):
-        raise ConfigError("out", f"cannot write to {folder!r} ({probe!r} is not a writable folder)")
+    if not os.path.isdir(probe):
+        raise ConfigError("out", f"cannot write to {folder!r} ({probe!r} is not a folder)")
+    try:
+        os.rmdir(tempfile.mkdtemp(dir=probe, prefix=".nfsac-probe-"))
+    except OSError as err:
+        raise ConfigError("out", f"cannot write to {folder!r} ({probe!r}: {err.strerror or err})") from None
 
 
 def _config_diff(saved: dict, cfg: Config) -> Optional[str]:
