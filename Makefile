@@ -5,13 +5,14 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 PYTEST_ARGS ?=
 
-.PHONY: help install test demo toy bench bench-flows bench-update clean
+.PHONY: help install test demo toy figures bench bench-flows bench-update clean
 
 help:
 	@echo "make install       create .venv and install nfsac-jax with [dev] (pinned, requirements.lock)"
 	@echo "make test          install if needed, then run the test suite"
 	@echo "make demo          SAC-NF and SAC on four_goals, 5 vmapped seeds, trajectories figure"
 	@echo "make toy           both toy experiments (four_goals, pitfall) and their figures"
+	@echo "make figures       redraw every figure from the run folders under runs/"
 	@echo "make bench         all CPU benchmarks (JSON on stdout)"
 	@echo "make bench-flows   flows forward+log-det timings (JSON)"
 	@echo "make bench-update  one SAC-NF update vs one Gaussian SAC update (JSON)"
@@ -28,6 +29,31 @@ install: $(STAMP)
 test: $(STAMP)
 	@$(BIN)/python -m pytest -q $(PYTEST_ARGS) tests; rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests" >&2; exit 1; fi; exit $$rc
+
+# The README's main command: SAC-NF and SAC side by side (two processes, one per core).
+demo: $(STAMP)
+	@mkdir -p runs/demo
+	@echo "training SAC-NF and SAC on four_goals, 5 vmapped seeds each ..."
+	@$(BIN)/nfsac train --preset four_goals-sacnf --out runs/demo/sacnf --overwrite --quiet & p1=$$!; \
+	 $(BIN)/nfsac train --preset four_goals-sac --out runs/demo/sac --overwrite --quiet & p2=$$!; \
+	 wait $$p1 && wait $$p2
+	@$(BIN)/nfsac figure four_goals runs/demo/sacnf runs/demo/sac --out runs/demo
+
+toy: $(STAMP)
+	@mkdir -p runs/toy
+	@$(BIN)/nfsac train --preset four_goals-sacnf --out runs/toy/four_goals-sacnf --overwrite --quiet & p1=$$!; \
+	 $(BIN)/nfsac train --preset four_goals-sac --out runs/toy/four_goals-sac --overwrite --quiet & p2=$$!; \
+	 wait $$p1 && wait $$p2
+	@$(BIN)/nfsac train --preset pitfall-sacnf --out runs/toy/pitfall-sacnf --overwrite --quiet & p1=$$!; \
+	 $(BIN)/nfsac train --preset pitfall-sac --out runs/toy/pitfall-sac --overwrite --quiet & p2=$$!; \
+	 wait $$p1 && wait $$p2
+	@$(BIN)/nfsac figure four_goals runs/toy/four_goals-sacnf runs/toy/four_goals-sac --out runs/toy
+	@$(BIN)/nfsac figure pitfall runs/toy/pitfall-sac runs/toy/pitfall-sacnf --out runs/toy
+	@$(BIN)/nfsac figure curves runs/toy/pitfall-sac runs/toy/pitfall-sacnf --out runs/toy
+
+# Every figure that the run folders under runs/ allow (grouped by folder and task).
+figures: $(STAMP)
+	$(BIN)/nfsac figure all runs
 
 bench: bench-flows bench-update
 

@@ -1,6 +1,7 @@
 """`nfsac` command line (also `python -m nfsac_jax`).
 
     nfsac train  [--preset NAME] [--env NAME] [flags...]   train (flags override the preset)
+    nfsac figure four_goals|pitfall|curves RUN_DIR...      the paper's figures from run folders
     nfsac bench  flows|update                             benchmarks, JSON on stdout
 
 Exit codes: 0 success; 2 bad input (one line on stderr naming the field, before any compile);
@@ -98,6 +99,10 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--resume", action="store_true", help="continue the run in --out from its latest checkpoint")
     train.add_argument("--overwrite", action="store_true", help="replace a non-empty --out folder")
     train.add_argument("--quiet", action="store_true", help="no progress output")
+    fig = sub.add_parser("figure", help="draw the paper's figures from run folders")
+    fig.add_argument("kind", help="four_goals | pitfall | curves | all (scan folders for runs)")
+    fig.add_argument("runs", nargs="+", help="run folders (for all: folders to scan)")
+    fig.add_argument("--out", help="folder for the PNGs (default: the first run folder)")
     bench = sub.add_parser("bench", help="benchmarks (JSON on stdout)")
     bench.add_argument("name", help="flows | update")
     bench.add_argument("rest", nargs=argparse.REMAINDER)
@@ -132,11 +137,33 @@ def _cmd_train(args) -> int:
     return 0
 
 
+def _cmd_figure(args) -> int:
+    import os
+
+    from nfsac_jax.plots import FIGURES
+
+    if args.kind not in FIGURES:
+        return _bad(f"figure: unknown figure {args.kind!r}; allowed: {', '.join(FIGURES)}")
+    for run in args.runs:
+        if args.kind == "all":
+            if not os.path.isdir(run):
+                return _bad(f"runs: {run!r} is not a folder")
+            continue
+        if not os.path.isfile(os.path.join(run, "config.json")):
+            return _bad(f"runs: {run!r} is not a run folder (no config.json)")
+    out = args.out or (None if args.kind == "all" else args.runs[0])
+    for path in FIGURES[args.kind](args.runs, out):
+        print(path)
+    return 0
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command == "train":
         return _cmd_train(args)
+    if args.command == "figure":
+        return _cmd_figure(args)
     if args.command == "bench":
         from nfsac_jax.bench import main as bench_main
 

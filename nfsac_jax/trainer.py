@@ -73,9 +73,10 @@ def make_optimizer(cfg: Config) -> optax.GradientTransformation:
 class Program:
     """Everything compiled for one config: init, iteration, segment, evaluate, rollout."""
 
-    def __init__(self, cfg: Config):
+    def __init__(self, cfg: Config, env=None):
+        """`env`: an already built (time-limited) environment to use instead of envs.make(cfg.env)."""
         self.cfg = validate(cfg)
-        self.eval_env = envs.make(cfg.env, episode_length=cfg.episode_length)
+        self.eval_env = env if env is not None else envs.make(cfg.env, episode_length=cfg.episode_length)
         self.train_env = envs.AutoReset(self.eval_env)
         self.obs_size = int(self.eval_env.observation_size)
         self.act_size = int(self.eval_env.action_size)

@@ -1,0 +1,137 @@
+"""The paper's figures from run folders (matplotlib, Agg): toy trajectories and learning curves.
+
+Reads run folders only (config.json, policy.msgpack, metrics.csv); never trains.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import os
+from collections import defaultdict
+
+import jax
+import numpy as np
+
+from envs import render
+
+
+def _label(run_dir: str) -> str:
+    with open(os.path.join(run_dir, "config.json")) as f:
+        cfg = json.load(f)
+    kind = "SAC" if cfg["policy"] == "gaussian" else f"SAC-NF ({cfg['flows']} {cfg['policy']})"
+    if cfg.get("algo") == "td3":
+        kind = "TD3"
+    return kind
+
+
+def sampled_trajectories(run_dir: str, per_seed: int = 20, key: int = 0):
+    """Positions of sampled (not deterministic) episodes of every seed: list of [T_i, 2] arrays,
+    each cut where its episode ended."""
+    from nfsac_jax.runner import load
+
+    with open(os.path.join(run_dir, "config.json")) as f:
+        seeds = json.load(f)["seeds"]
+    trajs = []
+    for s in range(seeds):
+        agent = load(run_dir, seed=s)
+        obs, alive, _ = agent.rollout(jax.random.PRNGKey(key + s), per_seed, deterministic=False)
+        task = agent.program.eval_env.unwrapped
+        if getattr(task, "normalize_obs", False):
+            raise ValueError("figure: trajectories need raw positions; this run used normalize_obs=True")
+        pos = np.asarray(obs[..., :2])
+        for i in range(per_seed):
+            trajs.append(pos[i, : int(np.asarray(alive[i]).sum())])  # up to the episode's last state
+    return trajs
+
+
+def four_goals(run_dirs, out_dir: str, per_seed: int = 20) -> list[str]:
+    """One PNG per run: sampled trajectories and the KDE of terminal states (paper's supplementary)."""
+    paths = []
+    for run in run_dirs:
+        name = os.path.basename(os.path.normpath(run))
+        path = os.path.join(out_dir, f"four_goals_{name}.png")
+        render.four_goals_figure(sampled_trajectories(run, per_seed), path, title=f"{_label(run)}: {name}")
+        paths.append(path)
+    return paths
+
+
+def pitfall(run_dirs, out_dir: str, per_seed: int = 10) -> list[str]:
+    """Sampled trajectories of each run (e.g. SAC and SAC-NF) side by side over the reward map."""
+    import matplotlib.pyplot as plt
+
+    from nfsac_jax.runner import load
+
+    fig, axes = plt.subplots(1, len(run_dirs), figsize=(6 * len(run_dirs), 5.4), squeeze=False)
+    for ax, run in zip(axes[0], run_dirs):
+        env = load(run, 0).program.eval_env.unwrapped
+        render.render_reward_map(env, sampled_trajectories(run, per_seed), path=None, title=_label(run), ax=ax)
+    path = os.path.join(out_dir, "pitfall.png")
+    os.makedirs(out_dir, exist_ok=True)
+    fig.savefig(path, dpi=120, bbox_inches="tight")
+    plt.close(fig)
+    return [path]
+
+
+def read_metrics(run_dir: str) -> dict[int, list[dict]]:
+    by_seed = defaultdict(list)
+    with open(os.path.join(run_dir, "metrics.csv")) as f:
+        for row in csv.DictReader(f):
+            by_seed[int(row["seed"])].append({k: float(v) for k, v in row.items()})
+    return by_seed
+
+
+def smooth(y, window: int = 7):
+    """Savitzky-Golay smoothing with window 7 (order 2), as in the paper's plots."""
+    from scipy.signal import savgol_filter
+
+    y = np.asarray(y, float)
+    if len(y) < window:
+        return y
+    return savgol_filter(y, window, 2)
+
+
+def curves(run_dirs, out_dir: str, window: int = 7) -> list[str]:
+    """Learning curves: mean eval return over seeds (smoothed) with a +-1 std band, one line per run."""
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for run in run_dirs:
+        by_seed = read_metrics(run)
+        n = min(len(v) for v in by_seed.values())
+        x = np.array([r["env_steps"] for r in by_seed[0][:n]])
+        ys = np.array([[r["eval_return"] for r in v[:n]] for v in by_seed.values()])
+        mean, std = smooth(ys.mean(0), window), smooth(ys.std(0), window)
+        ax.plot(x, mean, label=f"{_label(run)} ({os.path.basename(os.path.normpath(run))})")
+        ax.fill_between(x, mean - std, mean + std, alpha=0.2)
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("evaluation return")
+    ax.legend(fontsize=8)
+    path = os.path.join(out_dir, "curves.png")
+    os.makedirs(out_dir, exist_ok=True)
+    fig.savefig(path, dpi=120, bbox_inches="tight")
+    plt.close(fig)
+    return [path]
+
+
+def all_figures(roots, out_dir=None) -> list[str]:
+    """Scan folders for run folders; per parent folder, draw each task's figures and the curves."""
+    groups = defaultdict(lambda: defaultdict(list))
+    for root in roots:
+        for folder, _, files in sorted(os.walk(root)):
+            if "config.json" in files and "metrics.csv" in files and "policy.msgpack" in files:
+                with open(os.path.join(folder, "config.json")) as f:
+                    env = json.load(f)["env"]
+                groups[os.path.dirname(folder)][env].append(folder)
+    paths = []
+    for parent, by_env in sorted(groups.items()):
+        for env, runs in sorted(by_env.items()):
+            dest = out_dir or parent
+            if env == "four_goals":
+                paths += four_goals(runs, dest)
+            elif env == "pitfall":
+                paths += pitfall(runs, dest)
+            paths += [p for p in curves(runs, os.path.join(dest, f"curves_{env}"))]
+    return paths
+
+
+FIGURES = {"four_goals": four_goals, "pitfall": pitfall, "curves": curves, "all": all_figures}
