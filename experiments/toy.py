@@ -21,8 +21,9 @@ _NF = dict(policy="radial", flows=4, hidden=(8,), base="conditional")
 _SAC = dict(policy="gaussian", flows=0, hidden=(16, 16), base="conditional")
 
 PRESETS = {
-    "four_goals-sacnf": dict(_COMMON, env="four_goals", **_NF),
-    "four_goals-sac": dict(_COMMON, env="four_goals", **_SAC),
+    # four_goals: a higher temperature (0.5, both agents) keeps the four symmetric modes in play.
+    "four_goals-sacnf": dict(_COMMON, env="four_goals", **_NF, alpha=0.5),
+    "four_goals-sac": dict(_COMMON, env="four_goals", **_SAC, alpha=0.5),
     "pitfall-sacnf": dict(_COMMON, env="pitfall", **_NF),
     "pitfall-sac": dict(_COMMON, env="pitfall", **_SAC),
 }
