@@ -5,7 +5,13 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 PYTEST_ARGS ?=
 
-.PHONY: help install test demo toy figures bench bench-flows bench-update clean
+TASK     ?= hopper
+PROTOCOL ?= fast
+RUNS     ?= runs
+TRAIN    := $(BIN)/nfsac train --quiet
+
+.PHONY: help install test demo toy figures bench bench-flows bench-update bench-gpu clean \
+        mujoco sparse pybullet ablation table-mujoco table-sparse table-pybullet table-ablation tables curves
 
 help:
 	@echo "make install       create .venv and install nfsac-jax with [dev] (pinned, requirements.lock)"
@@ -16,6 +22,13 @@ help:
 	@echo "make bench         all CPU benchmarks (JSON on stdout)"
 	@echo "make bench-flows   flows forward+log-det timings (JSON)"
 	@echo "make bench-update  one SAC-NF update vs one Gaussian SAC update (JSON)"
+	@echo "make mujoco   TASK=hopper PROTOCOL=fast    SAC, SAC-NF and TD3 on one MuJoCo-table task (runs/mujoco/)"
+	@echo "make sparse   TASK=sparse_humanoid         SAC, SAC-NF and TD3 on a sparse task (runs/sparse/)"
+	@echo "make pybullet TASK=pybullet_flagrun        Gaussian, radial, planar, IAF on a PyBullet analog (runs/pybullet/)"
+	@echo "make ablation TASK=hopper                  SAC-NF conditional vs average base (runs/ablation/)"
+	@echo "make table-mujoco (table-sparse, table-pybullet, table-ablation, tables)  tables from runs/"
+	@echo "make curves        learning curves (mean over seeds, Savitzky-Golay window 7) of every task in runs/"
+	@echo "make bench-gpu     nfsac bench gpu: ours vs Brax SAC on MJX hopper (needs a GPU)"
 	@echo "make clean         remove .venv and caches (runs/ is kept)"
 
 $(STAMP): pyproject.toml requirements.lock
@@ -54,6 +67,45 @@ toy: $(STAMP)
 # Every figure that the run folders under runs/ allow (grouped by folder and task).
 figures: $(STAMP)
 	$(BIN)/nfsac figure all runs
+
+# One paper experiment per target; each agent is a preset f"{TASK}-{agent}-{PROTOCOL}" (experiments/).
+# A finished run is resumed (and so skipped); an interrupted one continues from its checkpoint.
+define run_preset
+	@d=$(RUNS)/$(1)/$(2)-$(3)-$(PROTOCOL); \
+	 if ls $$d/checkpoints 2>/dev/null | grep -qE '^[0-9]+$$'; then $(TRAIN) --preset $(2)-$(3)-$(PROTOCOL) --out $$d --resume; \
+	 else $(TRAIN) --preset $(2)-$(3)-$(PROTOCOL) --out $$d --overwrite; fi
+endef
+
+mujoco: $(STAMP)
+	$(call run_preset,mujoco,$(TASK),sac)
+	$(call run_preset,mujoco,$(TASK),sacnf)
+	$(call run_preset,mujoco,$(TASK),td3)
+
+sparse: $(STAMP)
+	$(call run_preset,sparse,$(TASK),sac)
+	$(call run_preset,sparse,$(TASK),sacnf)
+	$(call run_preset,sparse,$(TASK),td3)
+
+pybullet: $(STAMP)
+	$(call run_preset,pybullet,$(TASK),gaussian)
+	$(call run_preset,pybullet,$(TASK),radial)
+	$(call run_preset,pybullet,$(TASK),planar)
+	$(call run_preset,pybullet,$(TASK),iaf)
+
+ablation: $(STAMP)
+	$(call run_preset,ablation,ablation_$(TASK),conditional)
+	$(call run_preset,ablation,ablation_$(TASK),average)
+
+table-%: $(STAMP)
+	$(BIN)/nfsac table $* $(RUNS) --protocol $(PROTOCOL) --out $(RUNS)
+
+tables: table-mujoco table-sparse table-pybullet table-ablation
+
+curves: $(STAMP)
+	$(BIN)/nfsac figure all $(RUNS)
+
+bench-gpu: $(STAMP)
+	$(BIN)/nfsac bench gpu --out $(RUNS)/bench
 
 bench: bench-flows bench-update
 

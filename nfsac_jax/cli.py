@@ -2,6 +2,7 @@
 
     nfsac train  [--preset NAME] [--env NAME] [flags...]   train (flags override the preset)
     nfsac figure four_goals|pitfall|curves RUN_DIR...      the paper's figures from run folders
+    nfsac table  mujoco|sparse|pybullet|ablation [ROOT]   the paper's tables from run folders
     nfsac bench  flows|update                             benchmarks, JSON on stdout
 
 Exit codes: 0 success; 2 bad input (one line on stderr naming the field, before any compile);
@@ -103,6 +104,11 @@ def build_parser() -> argparse.ArgumentParser:
     fig.add_argument("kind", help="four_goals | pitfall | curves | all (scan folders for runs)")
     fig.add_argument("runs", nargs="+", help="run folders (for all: folders to scan)")
     fig.add_argument("--out", help="folder for the PNGs (default: the first run folder)")
+    tab = sub.add_parser("table", help="collect run folders into one of the paper's tables (Markdown + CSV)")
+    tab.add_argument("name", help="mujoco | sparse | pybullet | ablation")
+    tab.add_argument("roots", nargs="*", default=["runs"], help="folders to scan for runs (default: runs)")
+    tab.add_argument("--protocol", default="fast", help="fast | paper")
+    tab.add_argument("--out", help="folder for table_NAME.md / .csv (default: the first root)")
     bench = sub.add_parser("bench", help="benchmarks (JSON on stdout)")
     bench.add_argument("name", help="flows | update")
     bench.add_argument("rest", nargs=argparse.REMAINDER)
@@ -137,6 +143,24 @@ def _cmd_train(args) -> int:
     return 0
 
 
+def _cmd_table(args) -> int:
+    import os
+
+    from nfsac_jax.tables import build
+
+    try:
+        md, text, _ = build(args.name, args.roots, args.protocol)
+    except ValueError as err:
+        return _bad(str(err))
+    out = args.out or args.roots[0]
+    os.makedirs(out, exist_ok=True)
+    for ext, data in (("md", md), ("csv", text)):
+        with open(os.path.join(out, f"table_{args.name}.{ext}"), "w") as f:
+            f.write(data)
+    print(md)
+    return 0
+
+
 def _cmd_figure(args) -> int:
     import os
 
@@ -162,6 +186,8 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     if args.command == "train":
         return _cmd_train(args)
+    if args.command == "table":
+        return _cmd_table(args)
     if args.command == "figure":
         return _cmd_figure(args)
     if args.command == "bench":

@@ -31,6 +31,7 @@ import numpy as np
 from flax import serialization
 
 from nfsac_jax import checkpoint as ckpt
+from nfsac_jax.analysis import count_params
 from nfsac_jax.config import RESUMABLE_FIELDS, Config, ConfigError, replay_bytes, validate
 from nfsac_jax.trainer import METRICS, WATCHED, Program, seed_keys
 
@@ -298,6 +299,7 @@ def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bo
                 last_ckpt = os.path.join(out, "checkpoints", str(done_steps))
 
     summary = summarize(rows, cfg.seeds, wall())
+    summary["policy_params"] = count_params(jax.tree_util.tree_map(lambda x: x[0], state.params["policy"]))
     if out is not None:
         atomic_write(os.path.join(out, "summary.json"), json.dumps(summary, indent=2))
         mngr.close()

@@ -1,0 +1,44 @@
+"""The two protocols every MuJoCo-family preset comes in, and the per-algorithm settings.
+
+paper: 1 environment, 1 update per step, 10,000 uniform random start steps, 1M steps (3M for rllab
+       humanoid), evaluation every 10,000 steps with 10 deterministic episodes, 5 seeds.
+fast:  128 environments per seed, 16 updates per iteration (update-to-data ratio 1/8) with batch
+       512, the same number of environment steps (rounded up to whole evaluation segments of
+       10,240 = 80 iterations), evaluation every 10,240 steps with 10 episodes, 5 vmapped seeds.
+Both write a full checkpoint (replay included) every ~100,000 steps and at the end.
+"""
+
+PROTOCOLS = {
+    "paper": dict(num_envs=1, updates_per_iter=1, batch_size=256, start_steps=10_000, eval_every=10_000,
+                  eval_episodes=10, seeds=5, checkpoint_every=100_000),
+    "fast": dict(num_envs=128, updates_per_iter=16, batch_size=512, start_steps=10_240, eval_every=10_240,
+                 eval_episodes=10, seeds=5, checkpoint_every=102_400),
+}
+
+# Shared by every agent (paper + public SAC-NF code defaults).
+COMMON = dict(buffer_size=1_000_000, lr=3e-4, gamma=0.99, tau=0.005, critic_hidden=(256, 256), critic="q")
+
+# Gaussian SAC baseline: two hidden layers of 256; the SAC paper's automatic temperature.
+SAC = dict(algo="sac", policy="gaussian", flows=0, hidden=(256, 256), base="conditional", autotune=True, alpha=1.0)
+# TD3 (supplementary baseline): deterministic actor of two layers of 256.
+TD3 = dict(algo="td3", policy="gaussian", flows=0, hidden=(256, 256), base="conditional", alpha=0.0)
+
+
+def sacnf(flows, kind="radial", alpha=0.05, base="average"):
+    """SAC-NF: one hidden layer of 256 (state embedding), then `flows` flows, fixed alpha."""
+    return dict(algo="sac", policy=kind, flows=flows, hidden=(256,), base=base, alpha=alpha, autotune=False)
+
+
+def steps_for(protocol, steps):
+    every = PROTOCOLS[protocol]["eval_every"]
+    return -(-steps // every) * every
+
+
+def presets_for(task, agents, steps=1_000_000, name=None):
+    """{f"{name}-{agent}-{protocol}": config} for every agent and both protocols."""
+    out = {}
+    for agent, values in agents.items():
+        for protocol, proto in PROTOCOLS.items():
+            out[f"{name or task}-{agent}-{protocol}"] = dict(
+                COMMON, **proto, **values, env=task, steps=steps_for(protocol, steps))
+    return out

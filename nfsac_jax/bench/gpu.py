@@ -1,0 +1,254 @@
+"""`nfsac bench gpu`: our SAC and SAC-NF against Brax's SAC trainer, one process, one GPU.
+
+Equal settings for every trainer (defaults: MJX hopper, 128 envs, batch 512, 64 updates per
+iteration, 256x256 networks). Figures: environment steps/s, gradient updates/s, seconds per agent
+for 1M environment steps, compile time, peak GPU memory; and each part alone (environment step,
+replay insert+sample, one update), so the loop's overhead beyond its parts shows.
+Timed calls never recompile: each compiled function is called twice before timing.
+Writes `gpu.json` and `gpu.md` into --out and prints the JSON.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import datetime
+import json
+import os
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+
+def _peak_gib():
+    try:
+        return jax.devices()[0].memory_stats().get("peak_bytes_in_use", 0) / 2**30
+    except Exception:
+        return None
+
+
+def _timed(fn, *args, repeats=3):
+    out = jax.block_until_ready(fn(*args))
+    out = jax.block_until_ready(fn(*args))
+    ts = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = jax.block_until_ready(fn(*args))
+        ts.append(time.perf_counter() - t0)
+    return min(ts), out
+
+
+def env_rates(env_name, counts, steps=100):
+    """Environment steps/s of the task alone (random actions, jitted scan, no policy)."""
+    import envs
+
+    env = envs.AutoReset(envs.make(env_name))
+    out = {}
+    for n in counts:
+        state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), n))
+
+        @jax.jit
+        def roll(state, key):
+            def body(s, k):
+                a = jax.random.uniform(k, (n, env.action_size), minval=-1, maxval=1)
+                return jax.vmap(env.step)(s, a), None
+            return jax.lax.scan(body, state, jax.random.split(key, steps))[0]
+
+        t0 = time.perf_counter()
+        jax.block_until_ready(roll(state, jax.random.PRNGKey(1)))
+        compile_s = time.perf_counter() - t0
+        best, _ = _timed(roll, state, jax.random.PRNGKey(2))
+        out[str(n)] = {"env_steps_per_s": n * steps / best, "compile_s": compile_s}
+    return out
+
+
+def ours(base_cfg, seeds, segments=2):
+    """Full training segments (acting, stepping, replay, updates, evaluation) for `seeds` vmapped seeds."""
+    from nfsac_jax.trainer import Program, seed_keys
+
+    cfg = dataclasses.replace(base_cfg, seeds=seeds)
+    p = Program(cfg)
+    init = jax.jit(jax.vmap(p.init))
+    seg = jax.jit(jax.vmap(p.segment), donate_argnums=0)
+    state = init(seed_keys(cfg))
+    t0 = time.perf_counter()
+    state, m = seg(state)
+    jax.block_until_ready(m)
+    compile_s = time.perf_counter() - t0
+    state, m = seg(state)  # a second untimed call: the output state may retrace once
+    jax.block_until_ready(m)
+    t0 = time.perf_counter()
+    for _ in range(segments):
+        state, m = seg(state)
+    jax.block_until_ready(m)
+    wall = (time.perf_counter() - t0) / segments
+    steps = cfg.eval_every * seeds
+    updates = cfg.iters_per_segment * cfg.updates_per_iter * seeds
+    finite = bool(np.all(np.isfinite(np.asarray(m["q_loss"]))))
+    del state
+    return {"seeds": seeds, "policy": cfg.policy, "flows": cfg.num_flows, "segment_s": wall,
+            "env_steps_per_s": steps / wall, "updates_per_s": updates / wall,
+            "s_per_agent_per_1M": wall / steps * 1e6, "compile_s": compile_s, "finite": finite,
+            "eval_return_mean": float(np.mean(np.asarray(m["eval_return"])))}
+
+
+def parts(base_cfg):
+    """Each part of one iteration alone, one seed: env step x num_envs, replay insert+sample, update."""
+    from nfsac_jax import replay as replay_lib
+    from nfsac_jax.trainer import Program
+
+    cfg = dataclasses.replace(base_cfg, seeds=1)
+    p = Program(cfg)
+    state = jax.jit(p.init)(jax.random.PRNGKey(0))
+    n, k = 50, cfg.updates_per_iter
+
+    @jax.jit
+    def steps(env_state, key):
+        def body(s, kk):
+            a = p.policy.sample_and_log_prob(state.params["policy"], s.obs, kk)[0]
+            return jax.vmap(p.train_env.step)(s, a), None
+        return jax.lax.scan(body, env_state, jax.random.split(key, n))[0]
+
+    @jax.jit
+    def replay_ops(replay, key):
+        tr = replay_lib.Transition(jnp.ones((cfg.num_envs, p.obs_size)), jnp.ones((cfg.num_envs, p.act_size)),
+                                   jnp.ones((cfg.num_envs,)), jnp.ones((cfg.num_envs, p.obs_size)), jnp.zeros((cfg.num_envs,)))
+        def body(r, kk):
+            r = replay_lib.insert(r, tr)
+            def sample(c, k2):
+                return c + replay_lib.sample(r, k2, cfg.batch_size).reward.sum(), None
+            tot, _ = jax.lax.scan(sample, 0.0, jax.random.split(kk, k))
+            return r, tot
+        return jax.lax.scan(body, replay, jax.random.split(key, n))
+
+    replay = replay_lib.insert(state.replay, replay_lib.sample(state.replay, jax.random.PRNGKey(0), cfg.batch_size))
+
+    @jax.jit
+    def updates(params, target, opt, key):
+        batch = replay_lib.sample(replay, key, cfg.batch_size)
+        def body(c, kk):
+            out = p.update(c[0], c[1], c[2], jnp.zeros((), jnp.int32), batch, kk)
+            return out[:3], out[3]["q_loss"]
+        return jax.lax.scan(body, (params, target, opt), jax.random.split(key, n * k))[1]
+
+    t_env, _ = _timed(steps, state.env_state, jax.random.PRNGKey(1))
+    t_rep, _ = _timed(replay_ops, state.replay, jax.random.PRNGKey(2))
+    t_upd, _ = _timed(updates, state.params, state.target, state.opt_state, jax.random.PRNGKey(3))
+    per_iter = {"env_step_ms": 1e3 * t_env / n, "replay_ms": 1e3 * t_rep / n, "updates_ms": 1e3 * t_upd / n}
+    per_iter["sum_ms"] = sum(per_iter.values())
+    return per_iter
+
+
+def brax_sac(env_name, args):
+    """Brax's own SAC trainer at the same settings (one seed: it cannot vmap seeds)."""
+    import brax.envs
+    from brax.training.agents.sac import train as brax_train
+
+    if not hasattr(jax, "device_put_replicated"):  # removed from jax's namespace in 0.10
+        from jax._src import api as _api
+
+        jax.device_put_replicated = _api.device_put_replicated
+    env = brax.envs.get_environment(env_name, backend="mjx")
+    marks = []
+    t_start = time.perf_counter()
+    brax_train.train(
+        environment=env, num_timesteps=args.brax_steps, episode_length=1000, num_envs=args.num_envs,
+        batch_size=args.batch, grad_updates_per_step=args.updates, max_replay_size=args.buffer,
+        min_replay_size=8192, num_evals=args.brax_evals, learning_rate=3e-4, discounting=0.99,
+        reward_scaling=1.0, num_eval_envs=args.eval_episodes, seed=0,
+        progress_fn=lambda step, metrics: marks.append((time.perf_counter(), int(step))))
+    total = time.perf_counter() - t_start
+    (t1, s1), (t2, s2) = marks[1], marks[-1]  # from the end of the first epoch (compiled) on
+    return {"env_steps_per_s": (s2 - s1) / (t2 - t1), "first_result_s": marks[0][0] - t_start,
+            "total_s": total, "steps": s2, "updates_per_s": (s2 - s1) / args.num_envs * args.updates / (t2 - t1)}
+
+
+def _markdown(res):
+    lines = [f"device: {res['device']}  date: {res['date']}  jax {res['jax']}",
+             "", "| trainer | seeds | env steps/s | updates/s | s per agent per 1M steps | compile s |",
+             "|---|---|---|---|---|---|"]
+    for r in res["ours"]:
+        name = "ours SAC" if r["policy"] == "gaussian" else f"ours SAC-NF ({r['flows']} {r['policy']})"
+        lines.append(f"| {name} | {r['seeds']} | {r['env_steps_per_s']:.0f} | {r['updates_per_s']:.0f} | "
+                     f"{r['s_per_agent_per_1M']:.1f} | {r['compile_s']:.1f} |")
+    if res.get("brax"):
+        b = res["brax"]
+        lines.append(f"| Brax SAC | 1 | {b['env_steps_per_s']:.0f} | {b['updates_per_s']:.0f} | "
+                     f"{1e6 / b['env_steps_per_s']:.1f} | {b['first_result_s']:.1f} (to first result) |")
+    lines += ["", "ratios: " + ", ".join(f"{k} {v:.2f}" for k, v in res["ratios"].items())]
+    if res.get("parts"):
+        lines += ["", "one iteration, one seed, parts alone (ms): " + ", ".join(f"{k} {v:.2f}" for k, v in res["parts"].items())]
+    return "\n".join(lines) + "\n"
+
+
+def run(argv):
+    from nfsac_jax.config import resolve
+
+    ap = argparse.ArgumentParser(prog="nfsac bench gpu")
+    ap.add_argument("--env", default="hopper")
+    ap.add_argument("--num-envs", type=int, default=128)
+    ap.add_argument("--batch", type=int, default=512)
+    ap.add_argument("--updates", type=int, default=64, help="gradient updates per iteration")
+    ap.add_argument("--buffer", type=int, default=1_048_576)
+    ap.add_argument("--iters", type=int, default=50, help="iterations per timed segment")
+    ap.add_argument("--eval-episodes", type=int, default=10)
+    ap.add_argument("--seeds", default="1,8,64")
+    ap.add_argument("--nf-seeds", default="1,64")
+    ap.add_argument("--flows", type=int, default=5)
+    ap.add_argument("--env-counts", default="128,1024,4096")
+    ap.add_argument("--precision", default="highest")
+    ap.add_argument("--brax-steps", type=int, default=0, help="0 skips Brax's trainer")
+    ap.add_argument("--brax-evals", type=int, default=5)
+    ap.add_argument("--skip-parts", action="store_true")
+    ap.add_argument("--out", default="runs/bench")
+    args = ap.parse_args(argv)
+    jax.config.update("jax_default_matmul_precision", args.precision)
+    os.makedirs(args.out, exist_ok=True)
+
+    eval_every = args.num_envs * args.iters
+    base = resolve(None, env=args.env, policy="gaussian", flows=0, hidden=(256, 256), critic_hidden=(256, 256),
+                   num_envs=args.num_envs, updates_per_iter=args.updates, batch_size=args.batch,
+                   buffer_size=args.buffer, start_steps=0, eval_every=eval_every, steps=eval_every * 4,
+                   eval_episodes=args.eval_episodes, alpha=0.05, matmul_precision=args.precision)
+    res = {"benchmark": "gpu", "date": datetime.date.today().isoformat(), "device": str(jax.devices()[0]),
+           "jax": jax.__version__, "settings": vars(args), "ours": []}
+
+    def save():
+        with open(os.path.join(args.out, "gpu.json"), "w") as f:
+            json.dump(res, f, indent=2)
+
+    if args.env_counts:
+        res["env_alone"] = env_rates(args.env, [int(c) for c in args.env_counts.split(",")])
+        save()
+    if not args.skip_parts:
+        res["parts"] = parts(base)
+        save()
+    nf = dataclasses.replace(base, policy="radial", flows=args.flows)
+    for s in [int(x) for x in args.seeds.split(",") if x]:
+        res["ours"].append(ours(base, s))
+        save()
+    for s in [int(x) for x in args.nf_seeds.split(",") if x]:
+        res["ours"].append(ours(nf, s))
+        save()
+    res["peak_gib"] = _peak_gib()
+    if args.brax_steps:
+        res["brax"] = brax_sac(args.env, args)
+    by = {(r["policy"], r["seeds"]): r for r in res["ours"]}
+    ratios = {}
+    g1 = by.get(("gaussian", 1))
+    if g1 and res.get("brax"):
+        ratios["ours_sac_1seed_vs_brax"] = g1["env_steps_per_s"] / res["brax"]["env_steps_per_s"]
+    for s in (1, 64):
+        if ("radial", s) in by and ("gaussian", s) in by:
+            ratios[f"nf_time_over_sac_{s}seeds"] = by[("gaussian", s)]["env_steps_per_s"] / by[("radial", s)]["env_steps_per_s"]
+    if g1 and ("gaussian", 64) in by:
+        ratios["aggregate_64_over_1"] = by[("gaussian", 64)]["env_steps_per_s"] / g1["env_steps_per_s"]
+    if g1 and res.get("parts"):
+        iter_ms = 1e3 * g1["segment_s"] / args.iters
+        ratios["loop_overhead_vs_parts"] = iter_ms / res["parts"]["sum_ms"] - 1.0
+    res["ratios"] = ratios
+    save()
+    with open(os.path.join(args.out, "gpu.md"), "w") as f:
+        f.write(_markdown(res))
+    return res
