@@ -73,6 +73,9 @@ class Config:
     eval_every: int = 10_000             # environment steps between evaluations (one compiled segment)
     eval_episodes: int = 10
     checkpoint_every: int = 0            # environment steps; 0: at every evaluation
+    analysis_every: int = 100_000        # KL-to-Gaussian metric at the evaluation crossing each multiple; 0: off
+    analysis_states: int = 1000          # states (from the replay) for that KL
+    analysis_samples: int = 500          # Monte Carlo samples per state
     keep: int = 2                        # checkpoints kept
     matmul_precision: str = "highest"    # TF32 can hurt RL stability: highest by default
     out: Optional[str] = None
@@ -214,7 +217,9 @@ def validate(cfg: Config) -> Config:
     for name in ("seeds", "steps", "num_envs", "updates_per_iter", "batch_size", "buffer_size",
                  "eval_every", "eval_episodes", "keep", "td3_policy_delay"):
         _int_at_least(name, getattr(cfg, name), 1)
-    for name in ("seed", "start_steps", "checkpoint_every"):
+    for name in ("analysis_states", "analysis_samples"):
+        _int_at_least(name, getattr(cfg, name), 1)
+    for name in ("seed", "start_steps", "checkpoint_every", "analysis_every"):
         _int_at_least(name, getattr(cfg, name), 0)
     if cfg.episode_length is not None:
         _int_at_least("episode_length", cfg.episode_length, 1)

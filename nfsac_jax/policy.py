@@ -81,20 +81,25 @@ class Policy:
             return z, jnp.zeros(z.shape[:-1], z.dtype)
         return flows.chain_forward(self.flow_kinds, params["phi"], z)
 
-    def sample_and_log_prob(self, params, obs, key):
-        """a ~ pi(.|s) and log pi(a|s). obs: [..., obs_size] -> a: [..., A], log_prob: [...]."""
+    def sample_and_log_prob(self, params, obs, key, squash: bool = True):
+        """a ~ pi(.|s) and log pi(a|s). obs: [..., obs_size] -> a: [..., A], log_prob: [...].
+
+        squash=False returns the flow's output a_pre (before tanh) and its log-density: the shape the
+        flows learn, used by the shape analysis (a Gaussian policy is exactly Gaussian there)."""
         mu, log_std = self.base_dist(params, obs)
         eps = jax.random.normal(key, mu.shape, mu.dtype)
         z = mu + jnp.exp(log_std) * eps
         a_pre, flow_log_det = self._flow(params, z)
         log_q0 = jnp.sum(-0.5 * eps**2 - _HALF_LOG_2PI - log_std, axis=-1)
+        if not squash:
+            return a_pre, log_q0 - flow_log_det
         log_prob = log_q0 - flow_log_det - jnp.sum(tanh_log_det(a_pre), axis=-1)
         return jnp.tanh(a_pre), log_prob
 
-    def sample_n(self, params, obs, key, n: int):
+    def sample_n(self, params, obs, key, n: int, squash: bool = True):
         """n actions per state: obs [S, o] -> actions [S, n, A], log_probs [S, n] (for analysis)."""
         obs_n = jnp.broadcast_to(obs[:, None, :], (obs.shape[0], n, obs.shape[-1]))
-        return self.sample_and_log_prob(params, obs_n, key)
+        return self.sample_and_log_prob(params, obs_n, key, squash)
 
     def deterministic_action(self, params, obs):
         """The evaluation action, noise set to 0: a = tanh(f(mu(s)))."""

@@ -35,7 +35,8 @@ from nfsac_jax.analysis import count_params
 from nfsac_jax.config import RESUMABLE_FIELDS, Config, ConfigError, replay_bytes, validate
 from nfsac_jax.trainer import METRICS, WATCHED, Program, seed_keys
 
-CSV_COLUMNS = ("seed", "env_steps", "eval_return", "eval_return_std", "train_return", *METRICS, "updates", "wall_s")
+CSV_COLUMNS = ("seed", "env_steps", "eval_return", "eval_return_std", "train_return", *METRICS, "kl_to_gaussian",
+               "updates", "wall_s")
 
 
 class NonFiniteError(RuntimeError):
@@ -102,10 +103,12 @@ def _check_writable(folder: str) -> None:
 
 def _config_diff(saved: dict, cfg: Config) -> Optional[str]:
     current = cfg.to_dict()
+    defaults = Config().to_dict()
     for name, value in current.items():
         if name in RESUMABLE_FIELDS:
             continue
-        old = saved.get(name)
+        # a field newer than the checkpoint counts as its default
+        old = saved.get(name, defaults[name])
         if isinstance(old, list):
             old = list(old)
         if isinstance(value, tuple):
@@ -215,6 +218,8 @@ def _rows_from_metrics(m: dict, seeds: int, wall_s: float) -> list:
                "wall_s": round(wall_s, 3)}
         for name in ("eval_return", "eval_return_std", "train_return", *METRICS):
             row[name] = float(m[name][s])
+        kl = float(m["kl_to_gaussian"][s])
+        row["kl_to_gaussian"] = kl if math.isfinite(kl) else ""  # empty where not computed
         rows.append(row)
     return rows
 
@@ -257,7 +262,7 @@ def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bo
 
     keys = seed_keys(cfg)
     init = jax.jit(jax.vmap(program.init))
-    segment = jax.jit(jax.vmap(program.segment), donate_argnums=0)
+    segment = jax.jit(jax.vmap(program.segment, in_axes=(0, None)), donate_argnums=0)
 
     rows: list = []
     wall_before = 0.0
@@ -281,7 +286,7 @@ def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bo
     ckpt_every = cfg.checkpoint_every or cfg.eval_every
 
     while done_steps < cfg.steps:
-        state, m = segment(state)
+        state, m = segment(state, program.analyse_now(done_steps + cfg.eval_every))
         m = jax.device_get(m)  # the only host sync: once per segment
         bad = _nonfinite(m)
         if bad is not None:

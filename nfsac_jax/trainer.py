@@ -19,7 +19,7 @@ import optax
 from flax import struct
 
 import envs
-from nfsac_jax import losses
+from nfsac_jax import analysis, losses
 from nfsac_jax import replay as replay_lib
 from nfsac_jax.config import Config, validate
 from nfsac_jax.networks import Critics
@@ -263,13 +263,36 @@ class Program:
         alive = jnp.concatenate([jnp.ones((1, n), bool), alive], axis=0).swapaxes(0, 1)
         return obs, alive, rewards.swapaxes(0, 1)
 
+    # ------------------------------------------------------------ policy shape during training
+    def shape_kl(self, policy_params, replay, key):
+        """The paper's KL between the standardised policy and N(0, I), averaged over
+        `analysis_states` replay states with `analysis_samples` samples each, on the flow's output
+        (before tanh), where a Gaussian policy gives 0."""
+        k_states, k_actions = jax.random.split(key)
+        obs = replay_lib.sample(replay, k_states, self.cfg.analysis_states).obs
+        actions, log_probs = self.policy.sample_n(policy_params, obs, k_actions, self.cfg.analysis_samples, squash=False)
+        return analysis.mean_kl_to_standard_normal(actions, log_probs)
+
+    def analyse_now(self, env_steps_after):
+        """Whether the segment ending at `env_steps_after` crosses a multiple of analysis_every."""
+        every = self.cfg.analysis_every
+        if every <= 0:
+            return jnp.zeros((), bool)
+        before = env_steps_after - self.cfg.eval_every
+        return (env_steps_after // every) > (before // every)
+
     # ------------------------------------------------------------ one segment
-    def segment(self, state: TrainState):
-        """`iters_per_segment` iterations, then an evaluation. Returns (state, metrics of scalars)."""
+    def segment(self, state: TrainState, analyse=False):
+        """`iters_per_segment` iterations, then an evaluation (and, when `analyse`, the shape KL).
+        `analyse` is a scalar bool that is the same for every seed (vmap it with in_axes None so
+        lax.cond stays a real branch). Returns (state, metrics of scalars)."""
         state, m = jax.lax.scan(self.iteration, state, None, length=self.cfg.iters_per_segment)
         key, k_eval = jax.random.split(state.key)
         state = state.replace(key=key)
         eval_return, eval_std = self.evaluate(state.params["policy"], k_eval)
+        kl = jax.lax.cond(jnp.asarray(analyse),
+                          lambda: self.shape_kl(state.params["policy"], state.replay, jax.random.fold_in(k_eval, 1)),
+                          lambda: jnp.asarray(jnp.nan, jnp.float32))
         ready = m["ready"]
         denom = jnp.maximum(jnp.sum(ready), 1.0)
         out = {name: jnp.sum(m[name] * ready) / denom for name in METRICS}
@@ -278,6 +301,7 @@ class Program:
             updates=state.updates,
             eval_return=eval_return,
             eval_return_std=eval_std,
+            kl_to_gaussian=kl,
             train_return=jnp.sum(m["finished_sum"]) / jnp.maximum(jnp.sum(m["finished_count"]), 1.0),
             train_episodes=jnp.sum(m["finished_count"]),
             params_finite=jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(state.params)])),
@@ -296,7 +320,8 @@ def make_train(cfg: Config):
 
     def train(key):
         state = program.init(key)
-        return jax.lax.scan(lambda s, _: program.segment(s), state, None, length=program.cfg.num_segments)
+        ends = (jnp.arange(program.cfg.num_segments) + 1) * program.cfg.eval_every
+        return jax.lax.scan(lambda s, end: program.segment(s, program.analyse_now(end)), state, ends)
 
     train.program = program
     return train

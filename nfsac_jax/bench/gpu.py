@@ -70,17 +70,18 @@ def ours(base_cfg, seeds, segments=2):
     cfg = dataclasses.replace(base_cfg, seeds=seeds)
     p = Program(cfg)
     init = jax.jit(jax.vmap(p.init))
-    seg = jax.jit(jax.vmap(p.segment), donate_argnums=0)
+    seg = jax.jit(jax.vmap(p.segment, in_axes=(0, None)), donate_argnums=0)
     state = init(seed_keys(cfg))
     t0 = time.perf_counter()
-    state, m = seg(state)
+    no = jnp.zeros((), bool)
+    state, m = seg(state, no)
     jax.block_until_ready(m)
     compile_s = time.perf_counter() - t0
-    state, m = seg(state)  # a second untimed call: the output state may retrace once
+    state, m = seg(state, no)  # a second untimed call: the output state may retrace once
     jax.block_until_ready(m)
     t0 = time.perf_counter()
     for _ in range(segments):
-        state, m = seg(state)
+        state, m = seg(state, no)
     jax.block_until_ready(m)
     wall = (time.perf_counter() - t0) / segments
     steps = cfg.eval_every * seeds
