@@ -3,6 +3,7 @@
     nfsac train  [--preset NAME] [--env NAME] [flags...]   train (flags override the preset)
     nfsac figure four_goals|pitfall|curves RUN_DIR...      the paper's figures from run folders
     nfsac table  mujoco|sparse|pybullet|ablation [ROOT]   the paper's tables from run folders
+    nfsac analyse RUN_DIR                                 policy-shape analysis (gap statistic, moments, KL)
     nfsac bench  flows|update                             benchmarks, JSON on stdout
 
 Exit codes: 0 success; 2 bad input (one line on stderr naming the field, before any compile);
@@ -51,6 +52,9 @@ _TRAIN_FLAGS = [
     ("--eval-episodes", "eval_episodes", int, "deterministic episodes per evaluation"),
     ("--checkpoint-every", "checkpoint_every", int, "environment steps between checkpoints (0: every evaluation)"),
     ("--keep", "keep", int, "checkpoints to keep"),
+    ("--analysis-every", "analysis_every", int, "env steps between in-training KL-to-Gaussian metrics (0: off)"),
+    ("--analysis-states", "analysis_states", int, "replay states for that KL"),
+    ("--analysis-samples", "analysis_samples", int, "samples per state for that KL"),
     ("--matmul-precision", "matmul_precision", str, "default | high | highest"),
     ("--out", "out", str, "run folder"),
 ]
@@ -104,6 +108,13 @@ def build_parser() -> argparse.ArgumentParser:
     fig.add_argument("kind", help="four_goals | pitfall | curves | all (scan folders for runs)")
     fig.add_argument("runs", nargs="+", help="run folders (for all: folders to scan)")
     fig.add_argument("--out", help="folder for the PNGs (default: the first run folder)")
+    ana = sub.add_parser("analyse", help="policy-shape analysis of a run (analysis.json, analysis.png)")
+    ana.add_argument("run", help="run folder")
+    ana.add_argument("--gap-states", type=int, default=500)
+    ana.add_argument("--gap-actions", type=int, default=250)
+    ana.add_argument("--kl-states", type=int, default=1000)
+    ana.add_argument("--kl-samples", type=int, default=500)
+    ana.add_argument("--seeds", help="comma-separated seeds (default: all)")
     tab = sub.add_parser("table", help="collect run folders into one of the paper's tables (Markdown + CSV)")
     tab.add_argument("name", help="mujoco | sparse | pybullet | ablation")
     tab.add_argument("roots", nargs="*", default=["runs"], help="folders to scan for runs (default: runs)")
@@ -140,6 +151,31 @@ def _cmd_train(args) -> int:
     s = result.summary
     print(f"done: best eval return {s['max_eval_return_mean']:.2f} +- {s['max_eval_return_std']:.2f} "
           f"over {cfg.seeds} seeds, {s['wall_s']:.1f}s" + (f", run folder {cfg.out}" if cfg.out else ""))
+    return 0
+
+
+def _cmd_analyse(args) -> int:
+    import json
+    import os
+
+    for name in ("gap_states", "gap_actions", "kl_states", "kl_samples"):
+        if getattr(args, name) < 1:
+            return _bad(f"{name}: must be an integer >= 1, got {getattr(args, name)}")
+    for need in ("config.json", "policy.msgpack"):
+        if not os.path.isfile(os.path.join(args.run, need)):
+            return _bad(f"run: {args.run!r} is not a finished run folder (no {need})")
+    seeds = None
+    if args.seeds:
+        try:
+            seeds = [int(s) for s in args.seeds.split(",")]
+        except ValueError:
+            return _bad(f"seeds: expected comma-separated integers, got {args.seeds!r}")
+    from nfsac_jax.shape import analyse_run
+
+    result = analyse_run(args.run, seeds=seeds, n_gap_states=args.gap_states, n_gap_actions=args.gap_actions,
+                         n_kl_states=args.kl_states, n_kl_samples=args.kl_samples)
+    print(json.dumps(result["mean"], indent=2))
+    print(os.path.join(args.run, "analysis.json"))
     return 0
 
 
@@ -186,6 +222,8 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     if args.command == "train":
         return _cmd_train(args)
+    if args.command == "analyse":
+        return _cmd_analyse(args)
     if args.command == "table":
         return _cmd_table(args)
     if args.command == "figure":

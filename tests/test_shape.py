@@ -1,0 +1,64 @@
+"""Policy-shape analysis on our own policies: parameter counts, KL of Gaussian vs flow policies,
+the in-training KL metric and `nfsac analyse`."""
+import csv
+import json
+import os
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from nfsac_jax import analysis
+from nfsac_jax.cli import main
+from nfsac_jax.policy import Policy
+
+
+def test_policy_param_counts_by_hand():
+    gauss = Policy(2, (16, 16), "conditional", ()).init(jax.random.PRNGKey(0), 2)
+    # 2->16 (32+16) + 16->16 (256+16) + mu 16->2 (32+2) + log_std 16->2 (32+2)
+    assert analysis.count_params(gauss) == 48 + 272 + 34 + 34
+    nf = Policy(3, (8,), "average", ("radial",) * 4).init(jax.random.PRNGKey(0), 5)
+    # 5->8 (40+8) + mu 8->3 (24+3) + free log_std (3) + 4 radial flows x (z0 3 + alpha + beta)
+    assert analysis.count_params(nf) == 48 + 27 + 3 + 4 * 5
+
+
+def _kl(policy, params, n_states=64, n=2000):
+    obs = jax.random.normal(jax.random.PRNGKey(1), (n_states, 2))
+    a, lp = policy.sample_n(params, obs, jax.random.PRNGKey(2), n, squash=False)
+    return float(analysis.mean_kl_to_standard_normal(a, lp))
+
+
+def test_kl_zero_for_gaussian_positive_for_radial_flows():
+    gauss = Policy(2, (16,), "conditional", ())
+    assert abs(_kl(gauss, gauss.init(jax.random.PRNGKey(0), 2))) < 0.02
+    radial = Policy(2, (16,), "average", ("radial",) * 3)
+    params = radial.init(jax.random.PRNGKey(0), 2)
+    assert abs(_kl(radial, params)) < 0.02  # near-identity flows at init: still ~Gaussian
+    # non-trivial flows: strong expansions around offset centres make the policy non-Gaussian
+    params["phi"] = [dict(p, z0=jnp.array([0.3 * i, -0.2]), alpha_raw=jnp.array(-3.0), beta_raw=jnp.array(4.0))
+                     for i, p in enumerate(params["phi"])]
+    assert _kl(radial, params) > 0.1
+
+
+TINY = ["train", "--preset", "four_goals-sacnf", "--steps", "200", "--eval-every", "100", "--seeds", "2",
+        "--batch-size", "16", "--buffer-size", "200", "--start-steps", "20", "--critic-hidden", "8",
+        "--eval-episodes", "1", "--analysis-every", "200", "--analysis-states", "20", "--analysis-samples", "50",
+        "--quiet"]
+
+
+def test_training_kl_metric_and_analyse_command(tmp_path, capsys):
+    out = str(tmp_path / "run")
+    assert main(TINY + ["--out", out]) == 0
+    rows = list(csv.DictReader(open(os.path.join(out, "metrics.csv"))))
+    kl = {int(r["env_steps"]): r["kl_to_gaussian"] for r in rows}
+    assert kl[100] == "" and np.isfinite(float(kl[200]))  # only where a multiple of analysis_every is crossed
+    capsys.readouterr()
+    assert main(["analyse", out, "--gap-states", "6", "--gap-actions", "40", "--kl-states", "10",
+                 "--kl-samples", "40"]) == 0
+    result = json.load(open(os.path.join(out, "analysis.json")))
+    for key in ("gap_diff_k1_k2", "gap_diff_k1_k10", "skewness", "excess_kurtosis", "kl_to_standard_normal"):
+        assert np.isfinite(result["mean"][key]), key
+    assert len(result["per_seed"]) == 2
+    assert result["policy_params"] < result["gaussian_sac_policy_params"]
+    assert os.path.getsize(os.path.join(out, "analysis.png")) > 1000
+    assert main(["analyse", str(tmp_path / "nope")]) == 2
