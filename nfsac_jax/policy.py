@@ -23,12 +23,8 @@ from nfsac_jax import flows
 
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
 _HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
-_LOG_2 = math.log(2.0)
-
-
-def tanh_log_det(x):
-    """log(1 - tanh(x)^2), elementwise, computed from x without inverting tanh."""
-    return 2.0 * (_LOG_2 - x - jax.nn.softplus(-2.0 * x))
+# log(1 - tanh(x)^2) from x, without inverting tanh: 2 (log 2 - x - softplus(-2x))
+tanh_log_det = flows.tanh_log_det_elementwise
 
 
 class Embedding(nn.Module):
