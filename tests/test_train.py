@@ -105,3 +105,18 @@ def test_load_agent_acts(tmp_path):
     assert obs_t.shape == (4, envs.make("four_goals").episode_length + 1, 2)
     with pytest.raises(ValueError, match="seed"):
         nfsac_jax.load(out, seed=2)
+
+
+def test_program_size_does_not_grow_with_updates_or_iterations():
+    # Loops are lax.scan, never unrolled: the traced program is the same size for 1 or 16 updates
+    # per iteration and for 10 or 100 iterations per segment (so compile time does not grow).
+    def size(**kw):
+        p = build(tiny(seeds=1, **kw))
+        state = jax.eval_shape(p.init, jax.random.PRNGKey(0))
+        return len(str(jax.make_jaxpr(p.segment)(state)))
+
+    # (only literal numbers such as scan lengths and key counts differ)
+    a, b = size(updates_per_iter=1), size(updates_per_iter=16)
+    assert abs(a - b) < 0.001 * a, (a, b)
+    a, b = size(eval_every=100, steps=200), size(eval_every=1000, steps=1000)
+    assert abs(a - b) < 0.001 * a, (a, b)
