@@ -11,6 +11,9 @@ import logging
 import os
 from typing import Any, Optional
 
+import jax
+import jax.numpy as jnp
+import numpy as np
 import orbax.checkpoint as ocp
 
 
@@ -30,8 +33,25 @@ def manager(directory: str, keep: int) -> ocp.CheckpointManager:
     return ocp.CheckpointManager(os.path.abspath(directory), options=options)
 
 
+def _payload(tree: Any) -> dict:
+    """The non-empty leaves of `tree` by position. Orbax refuses zero-size arrays (MJX data has
+    some, e.g. `act` for models without activation states); they are rebuilt from the template."""
+    leaves = jax.tree_util.tree_leaves(tree)
+    return {f"leaf{i:05d}": leaf for i, leaf in enumerate(leaves) if int(np.prod(np.shape(leaf))) > 0}
+
+
+def _rebuild(template: Any, payload: dict) -> Any:
+    leaves, treedef = jax.tree_util.tree_flatten(template)
+    out = []
+    for i, t in enumerate(leaves):
+        name = f"leaf{i:05d}"
+        out.append(payload[name] if name in payload else jnp.zeros(t.shape, t.dtype))
+    return jax.tree_util.tree_unflatten(treedef, out)
+
+
 def save(mngr: ocp.CheckpointManager, step: int, state: Any, meta: dict) -> None:
-    mngr.save(int(step), args=ocp.args.Composite(state=ocp.args.StandardSave(state), meta=ocp.args.JsonSave(meta)))
+    mngr.save(int(step), args=ocp.args.Composite(state=ocp.args.StandardSave(_payload(state)),
+                                                 meta=ocp.args.JsonSave(meta)))
     mngr.wait_until_finished()
 
 
@@ -70,7 +90,9 @@ def restore(directory: str, template: Any, step: Optional[int] = None) -> tuple[
     mngr = ocp.CheckpointManager(os.path.abspath(directory),
                                  options=ocp.CheckpointManagerOptions(read_only=True, create=False))
     try:
-        state = mngr.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(template)))["state"]
+        payload = mngr.restore(step, args=ocp.args.Composite(
+            state=ocp.args.StandardRestore(_payload(template))))["state"]
+        state = _rebuild(template, payload)
     except Exception as err:
         raise CheckpointError(
             f"checkpoint: {directory} step {step} is corrupt or does not match this config ({type(err).__name__})") from None
