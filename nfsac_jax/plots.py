@@ -26,21 +26,21 @@ def _label(run_dir: str) -> str:
 
 def sampled_trajectories(run_dir: str, per_seed: int = 20, key: int = 0):
     """Positions of sampled (not deterministic) episodes of every seed: list of [T_i, 2] arrays,
-    each cut where its episode ended."""
-    from nfsac_jax.runner import load
+    each cut where its episode ended. All seeds roll out in one vmapped, compiled call."""
+    from nfsac_jax.runner import load_all
 
-    with open(os.path.join(run_dir, "config.json")) as f:
-        seeds = json.load(f)["seeds"]
+    program, params = load_all(run_dir)
+    task = program.eval_env.unwrapped
+    if getattr(task, "normalize_obs", False):
+        raise ValueError("figure: trajectories need raw positions; this run used normalize_obs=True")
+    seeds = jax.tree_util.tree_leaves(params)[0].shape[0]
+    keys = jax.vmap(lambda s: jax.random.fold_in(jax.random.PRNGKey(key), s))(np.arange(seeds))
+    roll = jax.jit(jax.vmap(lambda p, k: program.rollout(p, k, per_seed, False)))
+    obs, alive, _ = jax.device_get(roll(params, keys))
     trajs = []
     for s in range(seeds):
-        agent = load(run_dir, seed=s)
-        obs, alive, _ = agent.rollout(jax.random.PRNGKey(key + s), per_seed, deterministic=False)
-        task = agent.program.eval_env.unwrapped
-        if getattr(task, "normalize_obs", False):
-            raise ValueError("figure: trajectories need raw positions; this run used normalize_obs=True")
-        pos = np.asarray(obs[..., :2])
         for i in range(per_seed):
-            trajs.append(pos[i, : int(np.asarray(alive[i]).sum())])  # up to the episode's last state
+            trajs.append(np.asarray(obs[s, i, : int(alive[s, i].sum()), :2]))  # up to the last state
     return trajs
 
 
@@ -59,11 +59,11 @@ def pitfall(run_dirs, out_dir: str, per_seed: int = 10) -> list[str]:
     """Sampled trajectories of each run (e.g. SAC and SAC-NF) side by side over the reward map."""
     import matplotlib.pyplot as plt
 
-    from nfsac_jax.runner import load
+    from nfsac_jax.runner import load_all
 
     fig, axes = plt.subplots(1, len(run_dirs), figsize=(6 * len(run_dirs), 5.4), squeeze=False)
     for ax, run in zip(axes[0], run_dirs):
-        env = load(run, 0).program.eval_env.unwrapped
+        env = load_all(run)[0].eval_env.unwrapped
         render.render_reward_map(env, sampled_trajectories(run, per_seed), path=None, title=_label(run), ax=ax)
     path = os.path.join(out_dir, "pitfall.png")
     os.makedirs(out_dir, exist_ok=True)

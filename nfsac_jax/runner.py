@@ -336,16 +336,23 @@ class Agent:
         return jax.device_get(fn(self.params, key, n, deterministic))
 
 
-def load(run_dir: str, seed: int = 0) -> Agent:
+def load_all(run_dir: str):
+    """(Program, policy parameters of every seed, leaves with a leading seed axis) of a run folder."""
     path = os.path.join(run_dir, "config.json")
     if not os.path.isfile(path):
         raise FileNotFoundError(f"run_dir: no config.json in {run_dir!r}")
     with open(path) as f:
         cfg = Config.from_dict(json.load(f))
-    if not 0 <= seed < cfg.seeds:
-        raise ValueError(f"seed: must be in [0, {cfg.seeds - 1}] for this run, got {seed}")
     program = Program(cfg)
     template = jax.vmap(lambda k: program.policy.init(k, program.obs_size))(seed_keys(cfg))
     with open(os.path.join(run_dir, "policy.msgpack"), "rb") as f:
         params = serialization.from_bytes(template, f.read())
-    return Agent(program, jax.tree_util.tree_map(lambda x: jnp.asarray(x[seed]), params))
+    return program, jax.tree_util.tree_map(jnp.asarray, params)
+
+
+def load(run_dir: str, seed: int = 0) -> Agent:
+    program, params = load_all(run_dir)
+    seeds = program.cfg.seeds
+    if not 0 <= seed < seeds:
+        raise ValueError(f"seed: must be in [0, {seeds - 1}] for this run, got {seed}")
+    return Agent(program, jax.tree_util.tree_map(lambda x: x[seed], params))

@@ -149,7 +149,13 @@ def brax_sac(env_name, args):
     if not hasattr(jax, "device_put_replicated"):  # removed from jax's namespace in 0.10
         from jax._src import api as _api
 
-        jax.device_put_replicated = _api.device_put_replicated
+        if hasattr(_api, "device_put_replicated"):
+            jax.device_put_replicated = _api.device_put_replicated
+        else:  # same semantics: stack copies on the (local) devices along a new leading axis
+            def _replicated(x, devices):
+                return jax.tree_util.tree_map(lambda a: jax.device_put_sharded([a] * len(devices), devices), x)
+
+            jax.device_put_replicated = _replicated
     env = brax.envs.get_environment(env_name, backend="mjx")
     marks = []
     t_start = time.perf_counter()
@@ -225,6 +231,12 @@ def run(argv):
     if not args.skip_parts:
         res["parts"] = parts(base)
         save()
+    if args.brax_steps:  # early, so a time limit cuts our larger configurations rather than the peer
+        try:
+            res["brax"] = brax_sac(args.env, args)
+        except Exception as err:  # the peer's own API drift must not lose our figures
+            res["brax_error"] = f"{type(err).__name__}: {err}"[:500]
+        save()
     nf = dataclasses.replace(base, policy="radial", flows=args.flows)
     for s in [int(x) for x in args.seeds.split(",") if x]:
         res["ours"].append(ours(base, s))
@@ -233,8 +245,6 @@ def run(argv):
         res["ours"].append(ours(nf, s))
         save()
     res["peak_gib"] = _peak_gib()
-    if args.brax_steps:
-        res["brax"] = brax_sac(args.env, args)
     by = {(r["policy"], r["seeds"]): r for r in res["ours"]}
     ratios = {}
     g1 = by.get(("gaussian", 1))
