@@ -43,12 +43,13 @@ test: $(STAMP)
 	@$(BIN)/python -m pytest -q $(PYTEST_ARGS) tests; rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests" >&2; exit 1; fi; exit $$rc
 
-# The README's main command: SAC-NF and SAC side by side (two processes, one per core).
+# The README's main command: SAC-NF and SAC side by side (two processes, one per core); two
+# environments per step (update-to-data ratio 1/2) keep it within a minute on a 2-core CPU.
 demo: $(STAMP)
 	@mkdir -p runs/demo
 	@echo "training SAC-NF and SAC on four_goals, 5 vmapped seeds each ..."
-	@$(BIN)/nfsac train --preset four_goals-sacnf --out runs/demo/sacnf --overwrite --quiet & p1=$$!; \
-	 $(BIN)/nfsac train --preset four_goals-sac --out runs/demo/sac --overwrite --quiet & p2=$$!; \
+	@$(BIN)/nfsac train --preset four_goals-sacnf --num-envs 2 --out runs/demo/sacnf --overwrite --quiet & p1=$$!; \
+	 $(BIN)/nfsac train --preset four_goals-sac --num-envs 2 --out runs/demo/sac --overwrite --quiet & p2=$$!; \
 	 wait $$p1 && wait $$p2
 	@$(BIN)/nfsac figure four_goals runs/demo/sacnf runs/demo/sac --out runs/demo
 
