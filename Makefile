@@ -97,8 +97,9 @@ ablation: $(STAMP)
 	$(call run_preset,ablation,ablation_$(TASK),conditional)
 	$(call run_preset,ablation,ablation_$(TASK),average)
 
-table-%: $(STAMP)
-	$(BIN)/nfsac table $* $(RUNS) --protocol $(PROTOCOL) --out $(RUNS)
+# (explicit targets: make skips pattern rules for .PHONY names)
+table-mujoco table-sparse table-pybullet table-ablation: $(STAMP)
+	$(BIN)/nfsac table $(@:table-%=%) $(RUNS) --protocol $(PROTOCOL) --out $(RUNS)
 
 tables: table-mujoco table-sparse table-pybullet table-ablation
 

@@ -42,6 +42,7 @@ __all__ = [
     "kl_to_standard_normal",
     "mean_kl_to_standard_normal",
     "policy_shape_report",
+    "policy_param_count",
 ]
 
 _LOG_FLOOR = 1e-30  # W_k floor before the log (W_k = 0 when every point is its own centroid)
@@ -503,3 +504,13 @@ def policy_shape_report(sample_fn: Callable[[Any, jax.Array, int], tuple], state
     out["n_kl_states"] = float(m_kl)
     out["n_kl_samples"] = float(n_kl_samples)
     return out
+
+
+def policy_param_count(config, obs_size: int, act_size: int) -> int:
+    """Policy parameters of a run config (`Config` or its dict) at these sizes: the paper's
+    NF/SAC ratio column is policy_param_count(nf) / policy_param_count(sac)."""
+    from nfsac_jax.config import Config
+    from nfsac_jax.policy import make_policy
+
+    cfg = Config.from_dict(config) if isinstance(config, dict) else config
+    return count_params(make_policy(cfg, act_size).init(jax.random.PRNGKey(0), obs_size))

@@ -22,6 +22,19 @@ def test_policy_param_counts_by_hand():
     assert analysis.count_params(nf) == 48 + 27 + 3 + 4 * 5
 
 
+def test_per_config_param_count_and_paper_hopper_ratio():
+    from nfsac_jax.config import resolve
+
+    # hopper: obs 11, action 3. Paper: SAC 70,406 vs SAC-NF 3,861 policy parameters (ratio 0.055).
+    sac = analysis.policy_param_count(resolve("hopper-sac-paper"), 11, 3)
+    nf = analysis.policy_param_count(resolve("hopper-sacnf-paper"), 11, 3)
+    # SAC: 11->256 (3072) + 256->256 (65792) + mu (771) + log_std (771)
+    assert sac == 3072 + 65792 + 771 + 771
+    # SAC-NF: 11->256 (3072) + mu (771) + average log_std (3) + 5 radial x (3 + 2)
+    assert nf == 3072 + 771 + 3 + 25
+    assert 0.05 < nf / sac < 0.06
+
+
 def _kl(policy, params, n_states=64, n=2000):
     obs = jax.random.normal(jax.random.PRNGKey(1), (n_states, 2))
     a, lp = policy.sample_n(params, obs, jax.random.PRNGKey(2), n, squash=False)

@@ -1,0 +1,55 @@
+"""Tables collect run folders into the paper's layout; figures draw from metrics.csv."""
+import json
+import os
+
+import pytest
+
+from nfsac_jax.cli import main
+from nfsac_jax.tables import build
+
+
+def fake_run(root, preset, returns, params, steps=1_003_520):
+    d = os.path.join(root, preset)
+    os.makedirs(d)
+    json.dump({"preset": preset, "env": preset.split("-")[0], "policy": "radial", "flows": 5, "seeds": len(returns)},
+              open(os.path.join(d, "config.json"), "w"))
+    mean = sum(returns) / len(returns)
+    std = (sum((r - mean) ** 2 for r in returns) / len(returns)) ** 0.5
+    json.dump({"max_eval_return_mean": mean, "max_eval_return_std": std, "env_steps": steps,
+               "policy_params": params, "per_seed_max_eval_return": returns},
+              open(os.path.join(d, "summary.json"), "w"))
+    with open(os.path.join(d, "metrics.csv"), "w") as f:
+        f.write("seed,env_steps,eval_return\n")
+        for s, r in enumerate(returns):
+            for i in range(1, 9):
+                f.write(f"{s},{i * 10240},{r * i / 8}\n")
+    return d
+
+
+def test_mujoco_table_cells_and_param_ratio(tmp_path):
+    root = str(tmp_path)
+    fake_run(root, "hopper-sac-fast", [3000.0, 3200.0], 70_406)
+    fake_run(root, "hopper-sacnf-fast", [3500.0, 3600.0], 3_861)
+    md, text, records = build("mujoco", [root], "fast")
+    row = [line for line in md.splitlines() if line.startswith("| hopper")][0]
+    assert row == "| hopper | 3100 +- 100 | 3550 +- 50 | - | 0.05 |"
+    assert "| ant | - | - | - | - |" in md
+    rec = [r for r in records if r["task"] == "hopper"][0]
+    assert rec["SAC-NF_mean"] == 3550.0 and rec["param_ratio"] == pytest.approx(3861 / 70406)
+    assert text.splitlines()[0].startswith("task,")
+    md_paper, _, _ = build("mujoco", [root], "paper")
+    assert "| hopper | - | - | - | - |" in md_paper
+
+
+def test_table_command_and_curves_figure(tmp_path, capsys):
+    root = str(tmp_path)
+    a = fake_run(root, "hopper-sac-fast", [3000.0, 3200.0], 70_406)
+    b = fake_run(root, "hopper-sacnf-fast", [3500.0, 3600.0], 3_861)
+    assert main(["table", "mujoco", root]) == 0
+    assert os.path.isfile(os.path.join(root, "table_mujoco.md")) and os.path.isfile(os.path.join(root, "table_mujoco.csv"))
+    assert main(["table", "nope", root]) == 2
+    assert main(["table", "mujoco", root, "--protocol", "slow"]) == 2
+    capsys.readouterr()
+    assert main(["figure", "curves", a, b, "--out", root]) == 0
+    assert os.path.getsize(os.path.join(root, "curves.png")) > 5000
+    assert main(["figure", "nope", a]) == 2
