@@ -76,7 +76,8 @@ def read_metrics(run_dir: str) -> dict[int, list[dict]]:
     by_seed = defaultdict(list)
     with open(os.path.join(run_dir, "metrics.csv")) as f:
         for row in csv.DictReader(f):
-            by_seed[int(row["seed"])].append({k: float(v) for k, v in row.items()})
+            # empty cells (e.g. kl_to_gaussian where it was not computed) read as NaN
+            by_seed[int(row["seed"])].append({k: float(v) if v != "" else float("nan") for k, v in row.items()})
     return by_seed
 
 

@@ -19,10 +19,10 @@ def fake_run(root, preset, returns, params, steps=1_003_520):
                "policy_params": params, "per_seed_max_eval_return": returns},
               open(os.path.join(d, "summary.json"), "w"))
     with open(os.path.join(d, "metrics.csv"), "w") as f:
-        f.write("seed,env_steps,eval_return\n")
+        f.write("seed,env_steps,eval_return,kl_to_gaussian\n")
         for s, r in enumerate(returns):
             for i in range(1, 9):
-                f.write(f"{s},{i * 10240},{r * i / 8}\n")
+                f.write(f"{s},{i * 10240},{r * i / 8},{'' if i % 2 else 0.1}\n")
     return d
 
 
