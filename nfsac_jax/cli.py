@@ -136,12 +136,11 @@ def _cmd_train(args) -> int:
             overrides[name] = _sizes(overrides[name], flag)
     try:
         cfg = validate(resolve(args.preset, **overrides))
-        from nfsac_jax.runner import NonFiniteError, prepare_out, run
-
-        prepare_out(cfg, args.resume, args.overwrite)  # before anything compiles
     except ConfigError as err:
         return _bad(str(err))
-    try:
+    from nfsac_jax.runner import NonFiniteError, run
+
+    try:  # run() checks the output folder and the memory before anything compiles
         result = run(cfg, resume=args.resume, overwrite=args.overwrite, progress=not args.quiet)
     except ConfigError as err:
         return _bad(str(err))

@@ -246,8 +246,6 @@ def validate(cfg: Config) -> Config:
         raise ConfigError("tau", f"must be in (0, 1], got {cfg.tau!r}")
     if cfg.target_entropy is not None and not math.isfinite(cfg.target_entropy):
         raise ConfigError("target_entropy", f"must be finite, got {cfg.target_entropy!r}")
-    if cfg.policy == "iaf" and cfg.env in envs.TOY_TASKS:
-        pass  # 2-D actions: IAF is fine (needs action dim >= 2)
     return cfg
 
 

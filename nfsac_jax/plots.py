@@ -24,12 +24,13 @@ def _label(run_dir: str) -> str:
     return kind
 
 
-def sampled_trajectories(run_dir: str, per_seed: int = 20, key: int = 0):
+def sampled_trajectories(run_dir: str, per_seed: int = 20, key: int = 0, loaded=None):
     """Positions of sampled (not deterministic) episodes of every seed: list of [T_i, 2] arrays,
-    each cut where its episode ended. All seeds roll out in one vmapped, compiled call."""
+    each cut where its episode ended. All seeds roll out in one vmapped, compiled call.
+    `loaded`: the (program, params) of `runner.load_all(run_dir)` if the caller has them."""
     from nfsac_jax.runner import load_all
 
-    program, params = load_all(run_dir)
+    program, params = loaded if loaded is not None else load_all(run_dir)
     task = program.eval_env.unwrapped
     if getattr(task, "normalize_obs", False):
         raise ValueError("figure: trajectories need raw positions; this run used normalize_obs=True")
@@ -63,8 +64,10 @@ def pitfall(run_dirs, out_dir: str, per_seed: int = 10) -> list[str]:
 
     fig, axes = plt.subplots(1, len(run_dirs), figsize=(6 * len(run_dirs), 5.4), squeeze=False)
     for ax, run in zip(axes[0], run_dirs):
-        env = load_all(run)[0].eval_env.unwrapped
-        render.render_reward_map(env, sampled_trajectories(run, per_seed), path=None, title=_label(run), ax=ax)
+        loaded = load_all(run)
+        env = loaded[0].eval_env.unwrapped
+        render.render_reward_map(env, sampled_trajectories(run, per_seed, loaded=loaded), path=None,
+                                 title=_label(run), ax=ax)
     path = os.path.join(out_dir, "pitfall.png")
     os.makedirs(out_dir, exist_ok=True)
     fig.savefig(path, dpi=120, bbox_inches="tight")

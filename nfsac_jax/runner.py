@@ -322,6 +322,7 @@ class Agent:
     def __init__(self, program: Program, params):
         self.program, self.params, self.policy = program, params, program.policy
         self._act = jax.jit(self.policy.act, static_argnums=3)
+        self._rollout = jax.jit(program.rollout, static_argnums=(2, 3))  # compiled once per (n, mode)
 
     def act(self, obs, key=None, deterministic: bool = False):
         if key is None:
@@ -332,8 +333,7 @@ class Agent:
 
     def rollout(self, key, n: int, deterministic: bool = False):
         """n episodes: obs [n, T+1, o], alive [n, T+1], rewards [n, T] (numpy)."""
-        fn = jax.jit(self.program.rollout, static_argnums=(2, 3))
-        return jax.device_get(fn(self.params, key, n, deterministic))
+        return jax.device_get(self._rollout(self.params, key, n, bool(deterministic)))
 
 
 def load_all(run_dir: str):
