@@ -238,12 +238,15 @@ def run(argv):
             res["brax_error"] = f"{type(err).__name__}: {err}"[:500]
         save()
     nf = dataclasses.replace(base, policy="radial", flows=args.flows)
-    for s in [int(x) for x in args.seeds.split(",") if x]:
-        res["ours"].append(ours(base, s))
-        save()
-    for s in [int(x) for x in args.nf_seeds.split(",") if x]:
-        res["ours"].append(ours(nf, s))
-        save()
+    gauss = [int(x) for x in args.seeds.split(",") if x]
+    flows = [int(x) for x in args.nf_seeds.split(",") if x]
+    # Paired (SAC, SAC-NF) at each seed count, the counts in the order given, so a time limit
+    # cuts whole pairs and every ratio that exists was measured side by side.
+    for s in dict.fromkeys(gauss + flows):
+        for cfg, wanted in ((base, gauss), (nf, flows)):
+            if s in wanted:
+                res["ours"].append(ours(cfg, s))
+                save()
     res["peak_gib"] = _peak_gib()
     by = {(r["policy"], r["seeds"]): r for r in res["ours"]}
     ratios = {}
