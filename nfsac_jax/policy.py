@@ -83,6 +83,9 @@ class Policy:
         squash=False returns the flow's output a_pre (before tanh) and its log-density: the shape the
         flows learn, used by the shape analysis (a Gaussian policy is exactly Gaussian there)."""
         mu, log_std = self.base_dist(params, obs)
+        return self._sample_from_base(params, mu, log_std, key, squash)
+
+    def _sample_from_base(self, params, mu, log_std, key, squash):
         eps = jax.random.normal(key, mu.shape, mu.dtype)
         z = mu + jnp.exp(log_std) * eps
         a_pre, flow_log_det = self._flow(params, z)
@@ -93,9 +96,15 @@ class Policy:
         return jnp.tanh(a_pre), log_prob
 
     def sample_n(self, params, obs, key, n: int, squash: bool = True):
-        """n actions per state: obs [S, o] -> actions [S, n, A], log_probs [S, n] (for analysis)."""
-        obs_n = jnp.broadcast_to(obs[:, None, :], (obs.shape[0], n, obs.shape[-1]))
-        return self.sample_and_log_prob(params, obs_n, key, squash)
+        """n actions per state: obs [S, o] -> actions [S, n, A], log_probs [S, n] (for analysis).
+
+        The network runs once per state and only its output (mu, log sigma) is repeated n times:
+        the flows do not depend on the state, and repeating the observations instead would hold
+        S * n hidden activations (gigabytes at the analysis defaults)."""
+        mu, log_std = self.base_dist(params, obs)
+        shape = mu.shape[:-1] + (n, mu.shape[-1])
+        mu, log_std = (jnp.broadcast_to(x[..., None, :], shape) for x in (mu, log_std))
+        return self._sample_from_base(params, mu, log_std, key, squash)
 
     def deterministic_action(self, params, obs):
         """The evaluation action, noise set to 0: a = tanh(f(mu(s)))."""

@@ -232,17 +232,22 @@ class Program:
         n = self.cfg.eval_episodes
         states = jax.vmap(self.eval_env.reset)(jax.random.split(key, n))
 
-        def step(carry, _):
-            s, ret, alive = carry
+        def step(carry):
+            t, s, ret, alive = carry
             a = self.policy.deterministic_action(policy_params, s.obs)
             s = jax.vmap(self.eval_env.step)(s, a)
             # where, not multiply: a finished physics state may hold NaNs that must not leak.
             ret = ret + jnp.where(alive, s.reward, 0.0)
             alive = alive & (s.done <= 0)
-            return (s, ret, alive), None
+            return t + 1, s, ret, alive
 
-        init = (states, jnp.zeros((n,), jnp.float32), jnp.ones((n,), bool))
-        (_, returns, _), _ = jax.lax.scan(step, init, None, length=self.eval_env.episode_length)
+        def running(carry):
+            # Stop once every episode has ended: early in training most end long before the limit,
+            # and the masked steps after the end add nothing to the returns.
+            return (carry[0] < self.eval_env.episode_length) & jnp.any(carry[3])
+
+        init = (jnp.zeros((), jnp.int32), states, jnp.zeros((n,), jnp.float32), jnp.ones((n,), bool))
+        _, _, returns, _ = jax.lax.while_loop(running, step, init)
         return jnp.mean(returns), jnp.std(returns)
 
     def rollout(self, policy_params, key, n: int, deterministic: bool = False):
@@ -264,14 +269,20 @@ class Program:
         return obs, alive, rewards.swapaxes(0, 1)
 
     # ------------------------------------------------------------ policy shape during training
-    def shape_kl(self, policy_params, replay, key):
-        """The paper's KL between the standardised policy and N(0, I), averaged over
-        `analysis_states` replay states with `analysis_samples` samples each, on the flow's output
-        (before tanh), where a Gaussian policy gives 0."""
-        k_states, k_actions = jax.random.split(key)
-        obs = replay_lib.sample(replay, k_states, self.cfg.analysis_states).obs
-        actions, log_probs = self.policy.sample_n(policy_params, obs, k_actions, self.cfg.analysis_samples, squash=False)
-        return analysis.mean_kl_to_standard_normal(actions, log_probs)
+    def shape_kl(self, policy_params, obs, key):
+        """The paper's KL between the standardised policy and N(0, I), averaged over the states
+        `obs` (sampled from replay) with `analysis_samples` samples each, on the flow's output
+        (before tanh), where a Gaussian policy gives 0. States go 50 at a time (lax.map), so the
+        memory this needs stays small however many states and samples are asked for."""
+        n = self.cfg.analysis_samples
+
+        def one_state(args):
+            o, k = args
+            actions, log_probs = self.policy.sample_n(policy_params, o[None], k, n, squash=False)
+            return analysis.kl_to_standard_normal(actions, log_probs)[0]
+
+        keys = jax.random.split(key, obs.shape[0])
+        return jnp.mean(jax.lax.map(one_state, (obs, keys), batch_size=min(50, obs.shape[0])))
 
     def analyse_now(self, env_steps_after):
         """Whether the segment ending at `env_steps_after` crosses a multiple of analysis_every."""
@@ -290,9 +301,14 @@ class Program:
         key, k_eval = jax.random.split(state.key)
         state = state.replace(key=key)
         eval_return, eval_std = self.evaluate(state.params["policy"], k_eval)
-        kl = jax.lax.cond(jnp.asarray(analyse),
-                          lambda: self.shape_kl(state.params["policy"], state.replay, jax.random.fold_in(k_eval, 1)),
-                          lambda: jnp.asarray(jnp.nan, jnp.float32))
+        if self.cfg.analysis_every > 0:
+            k_states, k_kl = jax.random.split(jax.random.fold_in(k_eval, 1))
+            kl_obs = replay_lib.sample(state.replay, k_states, self.cfg.analysis_states).obs
+            kl = jax.lax.cond(jnp.asarray(analyse),
+                              lambda: self.shape_kl(state.params["policy"], kl_obs, k_kl),
+                              lambda: jnp.asarray(jnp.nan, jnp.float32))
+        else:  # off: not even compiled (a branch not taken still reserves its memory)
+            kl = jnp.asarray(jnp.nan, jnp.float32)
         ready = m["ready"]
         denom = jnp.maximum(jnp.sum(ready), 1.0)
         out = {name: jnp.sum(m[name] * ready) / denom for name in METRICS}
