@@ -11,7 +11,7 @@ RUNS     ?= runs
 TRAIN    := $(BIN)/nfsac train --quiet
 
 .PHONY: help install test demo toy figures bench bench-flows bench-update bench-gpu clean \
-        mujoco sparse pybullet ablation table-mujoco table-sparse table-pybullet table-ablation tables curves
+        mujoco mujoco-core _preset sparse pybullet ablation table-mujoco table-sparse table-pybullet table-ablation tables curves
 
 help:
 	@echo "make install       create .venv and install nfsac-jax with [dev] (pinned, requirements.lock)"
@@ -23,6 +23,7 @@ help:
 	@echo "make bench-flows   flows forward+log-det timings (JSON)"
 	@echo "make bench-update  one SAC-NF update vs one Gaussian SAC update (JSON)"
 	@echo "make mujoco   TASK=hopper PROTOCOL=fast    SAC, SAC-NF and TD3 on one MuJoCo-table task (runs/mujoco/)"
+	@echo "make mujoco-core JOBS=2 PROTOCOL=fast  SAC and SAC-NF on hopper, walker2d, ant, halfcheetah, JOBS processes at once"
 	@echo "make sparse   TASK=sparse_humanoid         SAC, SAC-NF and TD3 on a sparse task (runs/sparse/)"
 	@echo "make pybullet TASK=pybullet_flagrun        Gaussian, radial, planar, IAF on a PyBullet analog (runs/pybullet/)"
 	@echo "make ablation TASK=hopper                  SAC-NF conditional vs average base (runs/ablation/)"
@@ -81,6 +82,20 @@ mujoco: $(STAMP)
 	$(call run_preset,mujoco,$(TASK),sac)
 	$(call run_preset,mujoco,$(TASK),sacnf)
 	$(call run_preset,mujoco,$(TASK),td3)
+
+# The table's four core tasks x {SAC, SAC-NF}, JOBS processes sharing one GPU at once (each one
+# step of MJX is latency-bound, so two processes fill each other's gaps); each process gets
+# 0.9/JOBS of the GPU memory, since 8 processes each growing their own pool ran out on an H100.
+CORE_TASKS ?= hopper walker2d ant halfcheetah
+JOBS       ?= 2
+mujoco-core: $(STAMP)
+	@frac=$$(awk 'BEGIN{printf "%.3f", 0.9/$(JOBS)}'); \
+	 for t in $(CORE_TASKS); do for a in sac sacnf; do echo "$$t $$a"; done; done | \
+	 XLA_PYTHON_CLIENT_MEM_FRACTION=$$frac xargs -P $(JOBS) -L 1 sh -c \
+	   '$(MAKE) --no-print-directory _preset GROUP=mujoco TASK=$$0 AGENT=$$1 PROTOCOL=$(PROTOCOL) TRAIN="$(TRAIN)"'
+
+_preset:
+	$(call run_preset,$(GROUP),$(TASK),$(AGENT))
 
 sparse: $(STAMP)
 	$(call run_preset,sparse,$(TASK),sac)
