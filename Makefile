@@ -23,7 +23,7 @@ help:
 	@echo "make bench-flows   flows forward+log-det timings (JSON)"
 	@echo "make bench-update  one SAC-NF update vs one Gaussian SAC update (JSON)"
 	@echo "make mujoco   TASK=hopper PROTOCOL=fast    SAC, SAC-NF and TD3 on one MuJoCo-table task (runs/mujoco/)"
-	@echo "make mujoco-core JOBS=2 PROTOCOL=fast  SAC and SAC-NF on hopper, walker2d, ant, halfcheetah, JOBS processes at once"
+	@echo "make mujoco-core JOBS=1 PROTOCOL=fast  SAC and SAC-NF on hopper, walker2d, ant, halfcheetah, JOBS processes at once"
 	@echo "make sparse   TASK=sparse_humanoid         SAC, SAC-NF and TD3 on a sparse task (runs/sparse/)"
 	@echo "make pybullet TASK=pybullet_flagrun        Gaussian, radial, planar, IAF on a PyBullet analog (runs/pybullet/)"
 	@echo "make ablation TASK=hopper                  SAC-NF conditional vs average base (runs/ablation/)"
@@ -83,11 +83,12 @@ mujoco: $(STAMP)
 	$(call run_preset,mujoco,$(TASK),sacnf)
 	$(call run_preset,mujoco,$(TASK),td3)
 
-# The table's four core tasks x {SAC, SAC-NF}, JOBS processes sharing one GPU at once (each one
-# step of MJX is latency-bound, so two processes fill each other's gaps); each process gets
-# 0.9/JOBS of the GPU memory, since 8 processes each growing their own pool ran out on an H100.
+# The table's four core tasks x {SAC, SAC-NF}, JOBS processes sharing one GPU at once, each with
+# 0.9/JOBS of the GPU memory (8 processes each growing their own pool ran out on an H100). The GPU
+# time-slices between processes; whether JOBS > 1 beats one at a time is not measured yet (with 6-8
+# processes at once, a 1,000-step evaluation of one process stretched to ~150 s).
 CORE_TASKS ?= hopper walker2d ant halfcheetah
-JOBS       ?= 2
+JOBS       ?= 1
 mujoco-core: $(STAMP)
 	@frac=$$(awk 'BEGIN{printf "%.3f", 0.9/$(JOBS)}'); \
 	 for t in $(CORE_TASKS); do for a in sac sacnf; do echo "$$t $$a"; done; done | \
