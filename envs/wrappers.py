@@ -67,7 +67,11 @@ class AutoReset(Wrapper):
 
     def reset(self, key):
         key, sub = jax.random.split(key)
-        state = self.env.reset(sub)
+        return self.adopt(self.env.reset(sub), key)
+
+    def adopt(self, state, key):
+        """An auto-resetting state from a state of the wrapped env (e.g. `env.reset(k)`, so that an
+        episode starts exactly where an unwrapped one with key k starts); later resets draw from `key`."""
         info = dict(state.info)
         info["reset_key"] = key
         info["final_obs"] = state.obs

@@ -4,20 +4,22 @@ paper: 1 environment, 1 update per step, 10,000 uniform random start steps, 1M s
        humanoid), evaluation every 10,000 steps with 10 deterministic episodes, 5 seeds.
 fast:  128 environments per seed, 16 updates per iteration (update-to-data ratio 1/8) with batch
        512, the same number of environment steps (rounded up to whole evaluation segments of
-       51,200 = 400 iterations), evaluation every 51,200 steps with 10 episodes, 5 vmapped seeds.
-       Why not every 10,240: an evaluation is up to 1,000 sequential environment steps, and on the
-       H100 one step of MJX hopper took 12 ms whether 10 or 128 environments step (latency-bound),
-       so 10 episodes cost as long as 1,000 training iterations (128,000 environment steps, about
-       15 ms each with 16 updates). At 10,240 steps per evaluation, evaluation was ~90% of the wall
-       time on tasks whose episodes last (halfcheetah); at 51,200 it is about half.
+       10,240 = 80 iterations), evaluation every 10,240 steps with 10 episodes, 5 vmapped seeds,
+       eval_mode "overlap": the evaluation episodes step inside the training iterations' batched
+       environment step and are reported when they finish (13 segments later for 1,000-step
+       episodes; the last ones at the end). Why: on the H100 one batched MJX hopper step took 12 ms
+       whether it held 10 or 128 environments (latency-bound), so a separate 1,000-step evaluation
+       cost as long as 1,000 training iterations (128,000 environment steps at ~15 ms each with 16
+       updates): ~90% of the wall time on halfcheetah, whose episodes last. The same evaluations as
+       eval_mode "end" (tests/test_eval_overlap.py); the speed-up on the GPU is not measured yet.
 Both write a full checkpoint (replay included) every ~100,000 steps and at the end.
 """
 
 PROTOCOLS = {
     "paper": dict(num_envs=1, updates_per_iter=1, batch_size=256, start_steps=10_000, eval_every=10_000,
                   eval_episodes=10, seeds=5, checkpoint_every=100_000),
-    "fast": dict(num_envs=128, updates_per_iter=16, batch_size=512, start_steps=10_240, eval_every=51_200,
-                 eval_episodes=10, seeds=5, checkpoint_every=102_400),
+    "fast": dict(num_envs=128, updates_per_iter=16, batch_size=512, start_steps=10_240, eval_every=10_240,
+                 eval_episodes=10, seeds=5, checkpoint_every=102_400, eval_mode="overlap"),
 }
 
 # Shared by every agent (paper + public SAC-NF code defaults).

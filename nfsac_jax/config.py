@@ -18,6 +18,7 @@ BASES = ("conditional", "average")
 CRITICS = ("q", "v")
 ALGOS = ("sac", "td3")
 PRECISIONS = ("default", "high", "highest")
+EVAL_MODES = ("end", "overlap")
 
 
 class ConfigError(ValueError):
@@ -72,6 +73,13 @@ class Config:
     # evaluation, outputs
     eval_every: int = 10_000             # environment steps between evaluations (one compiled segment)
     eval_episodes: int = 10
+    # end: evaluate the policy after each segment, stepping only the evaluation episodes (up to
+    # episode_length sequential steps). overlap: the evaluation episodes of the policy at each
+    # segment's end step together with the next segments' training environments, in the same
+    # batched environment step, and report when they finish (a few segments later; the rest at the
+    # end of the run). Same episodes and policies, reported later; on a GPU, where one batched MJX
+    # step costs the same for 128 or 256 environments, the evaluation then costs almost nothing.
+    eval_mode: str = "end"
     checkpoint_every: int = 0            # environment steps; 0: at every evaluation
     analysis_every: int = 100_000        # KL-to-Gaussian metric at the evaluation crossing each multiple; 0: off
     analysis_states: int = 1000          # states (from the replay) for that KL
@@ -201,6 +209,7 @@ def validate(cfg: Config) -> Config:
     _choice("base", cfg.base, BASES)
     _choice("critic", cfg.critic, CRITICS)
     _choice("matmul_precision", cfg.matmul_precision, PRECISIONS)
+    _choice("eval_mode", cfg.eval_mode, EVAL_MODES)
     _int_at_least("flows", cfg.flows, 0)
     if cfg.policy != "gaussian" and cfg.flows < 1:
         raise ConfigError("flows", f"policy {cfg.policy} needs flows >= 1 (use --policy gaussian for none)")

@@ -100,10 +100,16 @@ def curves(run_dirs, out_dir: str, window: int = 7) -> list[str]:
 
     fig, ax = plt.subplots(figsize=(7, 4.5))
     for run in run_dirs:
-        by_seed = read_metrics(run)
+        by_seed = {}
+        for seed, rows in read_metrics(run).items():
+            # evaluations only (eval_mode overlap leaves some rows without one), at the step of the
+            # evaluated policy (eval_env_steps; older runs lack the column: their env_steps)
+            pts = sorted((r.get("eval_env_steps", r["env_steps"]), r["eval_return"]) for r in rows
+                         if np.isfinite(r["eval_return"]))
+            by_seed[seed] = pts
         n = min(len(v) for v in by_seed.values())
-        x = np.array([r["env_steps"] for r in by_seed[0][:n]])
-        ys = np.array([[r["eval_return"] for r in v[:n]] for v in by_seed.values()])
+        x = np.array([p[0] for p in next(iter(by_seed.values()))[:n]])
+        ys = np.array([[p[1] for p in v[:n]] for v in by_seed.values()])
         mean, std = smooth(ys.mean(0), window), smooth(ys.std(0), window)
         ax.plot(x, mean, label=f"{_label(run)} ({os.path.basename(os.path.normpath(run))})")
         ax.fill_between(x, mean - std, mean + std, alpha=0.2)

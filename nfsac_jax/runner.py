@@ -35,8 +35,10 @@ from nfsac_jax.analysis import count_params
 from nfsac_jax.config import RESUMABLE_FIELDS, Config, ConfigError, replay_bytes, validate
 from nfsac_jax.trainer import METRICS, WATCHED, Program, seed_keys
 
-CSV_COLUMNS = ("seed", "env_steps", "eval_return", "eval_return_std", "train_return", *METRICS, "kl_to_gaussian",
-               "updates", "wall_s")
+# eval_env_steps: the env step of the evaluated policy (= env_steps with eval_mode "end"; earlier with
+# "overlap", where an evaluation is reported when its episodes finish). Empty cells: not measured.
+CSV_COLUMNS = ("seed", "env_steps", "eval_return", "eval_return_std", "eval_env_steps", "train_return", *METRICS,
+               "kl_to_gaussian", "updates", "wall_s")
 
 
 class NonFiniteError(RuntimeError):
@@ -196,7 +198,8 @@ class Progress:
 def summarize(rows: list, seeds: int, wall_s: float) -> dict:
     per_seed_max, per_seed_final = [], []
     for s in range(seeds):
-        returns = [r["eval_return"] for r in rows if r["seed"] == s]
+        # in evaluation order (eval_mode overlap reports some evaluations late: the final ones last)
+        returns = [r["eval_return"] for r in rows if r["seed"] == s and r["eval_return"] != ""]
         per_seed_max.append(max(returns) if returns else float("nan"))
         per_seed_final.append(returns[-1] if returns else float("nan"))
     return {
@@ -218,9 +221,32 @@ def _rows_from_metrics(m: dict, seeds: int, wall_s: float) -> list:
                "wall_s": round(wall_s, 3)}
         for name in ("eval_return", "eval_return_std", "train_return", *METRICS):
             row[name] = float(m[name][s])
+        row["eval_env_steps"] = int(m["eval_env_steps"][s])
+        if row["eval_env_steps"] < 0:  # eval_mode overlap: no evaluation finished in this segment
+            row["eval_return"] = row["eval_return_std"] = row["eval_env_steps"] = ""
         kl = float(m["kl_to_gaussian"][s])
         row["kl_to_gaussian"] = kl if math.isfinite(kl) else ""  # empty where not computed
         rows.append(row)
+    return rows
+
+
+def _drained_rows(program: Program, state, seeds: int, wall_s: float) -> list:
+    """Rows of the evaluations in flight at the end of a run (eval_mode overlap), finished by
+    `Program.drain`; oldest first. Training metrics are empty in these rows."""
+    means, stds, started = jax.device_get(jax.jit(jax.vmap(program.drain))(state))
+    steps, updates = np.asarray(state.env_steps), np.asarray(state.updates)
+    rows = []
+    for c in range(started.shape[1]):
+        for s in range(seeds):
+            if started[s, c] < 0:
+                continue
+            if not math.isfinite(float(means[s, c])):
+                raise NonFiniteError("eval_return", s, int(started[s, c]), None)
+            row = {name: "" for name in CSV_COLUMNS}
+            row.update(seed=s, env_steps=int(steps[s]), updates=int(updates[s]), wall_s=round(wall_s, 3),
+                       eval_return=float(means[s, c]), eval_return_std=float(stds[s, c]),
+                       eval_env_steps=int(started[s, c]))
+            rows.append(row)
     return rows
 
 
@@ -238,7 +264,7 @@ def _nonfinite(m: dict) -> Optional[tuple[str, int, int]]:
     for s in range(nf.shape[0]):
         if not bool(m["params_finite"][s]):
             return "parameters", s, int(m["env_steps"][s])
-        if not math.isfinite(float(m["eval_return"][s])):
+        if int(m["eval_env_steps"][s]) >= 0 and not math.isfinite(float(m["eval_return"][s])):
             return "eval_return", s, int(m["env_steps"][s])
     return None
 
@@ -303,6 +329,10 @@ def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bo
                     "config": cfg.to_dict(), "env_steps": done_steps, "rows": rows, "wall_s": wall()})
                 last_ckpt = os.path.join(out, "checkpoints", str(done_steps))
 
+    if cfg.eval_mode == "overlap":  # the evaluations still in flight, finished here
+        rows.extend(_drained_rows(program, state, cfg.seeds, wall()))
+        if out is not None:
+            atomic_write(os.path.join(out, "metrics.csv"), _csv_text(rows))
     summary = summarize(rows, cfg.seeds, wall())
     summary["policy_params"] = count_params(jax.tree_util.tree_map(lambda x: x[0], state.params["policy"]))
     if out is not None:

@@ -42,6 +42,20 @@ class TrainState:
     updates: jax.Array    # int32 [], gradient updates applied
     ep_return: jax.Array  # [num_envs], return of each running training episode
     nonfinite: jax.Array  # int32 [len(WATCHED)]: env step where each went non-finite first, -1 never
+    evals: Any = None     # EvalCohorts with eval_mode "overlap", else None
+
+
+@struct.dataclass
+class EvalCohorts:
+    """Evaluations in flight (eval_mode "overlap"): C cohorts of E deterministic episodes, each of
+    the policy as it was at the end of one segment. Cohort `slot` finishes at the end of the
+    current segment (C segments cover an episode), is reported, and restarts with the new policy."""
+    env_state: Any        # leaves [C, E, ...] (auto-resetting envs; `alive` masks after the end)
+    policy: Any           # policy parameters, stacked [C, ...]
+    ret: jax.Array        # [C, E] return so far
+    alive: jax.Array      # [C, E] bool: the episode has not ended
+    started: jax.Array    # [C] int32: env_steps of the evaluated policy; -1: empty slot
+    slot: jax.Array       # int32 []
 
 
 def _labels(params):
@@ -113,6 +127,24 @@ class Program:
             updates=jnp.zeros((), jnp.int32),
             ep_return=jnp.zeros((cfg.num_envs,), jnp.float32),
             nonfinite=jnp.full((len(WATCHED),), -1, jnp.int32),
+            evals=self._init_cohorts(k_env, params["policy"]) if cfg.eval_mode == "overlap" else None,
+        )
+
+    @property
+    def eval_cohorts(self) -> int:
+        """Cohorts in flight with eval_mode overlap: enough segments to hold a whole episode."""
+        return -(-self.eval_env.episode_length // self.cfg.iters_per_segment)
+
+    def _init_cohorts(self, key, policy_params) -> EvalCohorts:
+        c, e = self.eval_cohorts, self.cfg.eval_episodes
+        keys = jax.random.split(jax.random.fold_in(key, 1), c * e).reshape(c, e, -1)
+        return EvalCohorts(
+            env_state=jax.vmap(jax.vmap(self._eval_reset))(keys),
+            policy=jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (c,) + x.shape), policy_params),
+            ret=jnp.zeros((c, e), jnp.float32),
+            alive=jnp.zeros((c, e), bool),
+            started=jnp.full((c,), -1, jnp.int32),
+            slot=jnp.zeros((), jnp.int32),
         )
 
     # ------------------------------------------------------------ acting
@@ -189,7 +221,11 @@ class Program:
             jax.random.uniform(k_rand, (cfg.num_envs, self.act_size), minval=-1.0, maxval=1.0),
             self.explore(state.params, obs, k_act),
         )
-        env_state = jax.vmap(self.train_env.step)(state.env_state, action)
+        evals = state.evals
+        if evals is None:
+            env_state = jax.vmap(self.train_env.step)(state.env_state, action)
+        else:
+            env_state, evals = self._step_with_cohorts(state.env_state, action, evals)
 
         # 2. store (s, a, r, s', terminal); s' is the true next obs, terminal excludes time limits
         done = env_state.done
@@ -223,8 +259,66 @@ class Program:
         step_metrics.update(ready=ready.astype(jnp.float32), finished_sum=finished_sum,
                             finished_count=finished_count)
         new_state = TrainState(params, target, opt_state, env_state, replay, key, env_steps, updates,
-                               ep_return, nonfinite)
+                               ep_return, nonfinite, evals)
         return new_state, step_metrics
+
+    def _step_with_cohorts(self, env_state, action, evals: EvalCohorts):
+        """One batched step of the training envs and every evaluation episode in flight: one
+        vmapped env.step over num_envs + C*E environments (on a GPU that costs what num_envs alone
+        costs), then split back."""
+        c, e = evals.ret.shape
+        n = self.cfg.num_envs
+        eval_action = jax.vmap(self.policy.deterministic_action)(evals.policy, evals.env_state.obs)
+        flat = lambda x: x.reshape((c * e,) + x.shape[2:])
+        both = jax.tree_util.tree_map(lambda a, b: jnp.concatenate([a, flat(b)]), env_state, evals.env_state)
+        both = jax.vmap(self.train_env.step)(both, jnp.concatenate([action, flat(eval_action)]))
+        env_state = jax.tree_util.tree_map(lambda x: x[:n], both)
+        ev = jax.tree_util.tree_map(lambda x: x[n:].reshape((c, e) + x.shape[1:]), both)
+        return env_state, self._cohort_step_done(evals, ev)
+
+    @staticmethod
+    def _cohort_step_done(evals: EvalCohorts, stepped) -> EvalCohorts:
+        # where, not multiply: a finished physics state may hold NaNs that must not leak.
+        ret = evals.ret + jnp.where(evals.alive, stepped.reward, 0.0)
+        return evals.replace(env_state=stepped, ret=ret, alive=evals.alive & (stepped.done <= 0))
+
+    def _eval_reset(self, key):
+        """The episode `evaluate` starts from `key` (eval_env.reset(key)), in an auto-resetting state
+        so it can step in one batch with the training envs."""
+        return self.train_env.adopt(self.eval_env.reset(key), jax.random.fold_in(key, 1))
+
+    def _rotate_cohorts(self, evals: EvalCohorts, policy_params, env_steps, key):
+        """Read out the cohort that finishes now and restart it with the current policy.
+        Returns (evals, (mean return, std, env_steps of the evaluated policy or -1))."""
+        k = evals.slot
+        done_ret = evals.ret[k]
+        result = (jnp.mean(done_ret), jnp.std(done_ret), evals.started[k])
+        fresh = jax.vmap(self._eval_reset)(jax.random.split(key, self.cfg.eval_episodes))
+        put = lambda stack, x: jax.tree_util.tree_map(lambda a, b: a.at[k].set(b), stack, x)
+        evals = evals.replace(
+            env_state=put(evals.env_state, fresh), policy=put(evals.policy, policy_params),
+            ret=evals.ret.at[k].set(0.0), alive=evals.alive.at[k].set(True),
+            started=evals.started.at[k].set(env_steps), slot=(k + 1) % evals.started.shape[0])
+        return evals, result
+
+    def drain(self, state: TrainState):
+        """Finish every evaluation in flight (eval_mode overlap), stepping only those episodes.
+        Returns (mean returns [C], stds [C], env_steps of each evaluated policy [C], -1 for none),
+        oldest first. The training state is not changed (a resumed run continues them itself)."""
+        evals = state.evals
+
+        def running(carry):
+            return (carry[0] < self.eval_env.episode_length) & jnp.any(carry[1].alive)
+
+        def step(carry):
+            t, ev = carry
+            a = jax.vmap(self.policy.deterministic_action)(ev.policy, ev.env_state.obs)
+            stepped = jax.vmap(jax.vmap(self.train_env.step))(ev.env_state, a)
+            return t + 1, self._cohort_step_done(ev, stepped)
+
+        _, evals = jax.lax.while_loop(running, step, (jnp.zeros((), jnp.int32), evals))
+        order = (evals.slot + jnp.arange(evals.started.shape[0])) % evals.started.shape[0]
+        return jnp.mean(evals.ret, 1)[order], jnp.std(evals.ret, 1)[order], evals.started[order]
 
     # ------------------------------------------------------------ evaluation
     def evaluate(self, policy_params, key):
@@ -300,7 +394,16 @@ class Program:
         state, m = jax.lax.scan(self.iteration, state, None, length=self.cfg.iters_per_segment)
         key, k_eval = jax.random.split(state.key)
         state = state.replace(key=key)
-        eval_return, eval_std = self.evaluate(state.params["policy"], k_eval)
+        if state.evals is None:
+            eval_return, eval_std = self.evaluate(state.params["policy"], k_eval)
+            eval_steps = state.env_steps
+        else:
+            evals, (eval_return, eval_std, eval_steps) = self._rotate_cohorts(
+                state.evals, state.params["policy"], state.env_steps, k_eval)
+            state = state.replace(evals=evals)
+            none = eval_steps < 0  # the first segments: no cohort has finished yet
+            eval_return = jnp.where(none, jnp.nan, eval_return)
+            eval_std = jnp.where(none, jnp.nan, eval_std)
         if self.cfg.analysis_every > 0:
             k_states, k_kl = jax.random.split(jax.random.fold_in(k_eval, 1))
             kl_obs = replay_lib.sample(state.replay, k_states, self.cfg.analysis_states).obs
@@ -317,6 +420,7 @@ class Program:
             updates=state.updates,
             eval_return=eval_return,
             eval_return_std=eval_std,
+            eval_env_steps=eval_steps,
             kl_to_gaussian=kl,
             train_return=jnp.sum(m["finished_sum"]) / jnp.maximum(jnp.sum(m["finished_count"]), 1.0),
             train_episodes=jnp.sum(m["finished_count"]),

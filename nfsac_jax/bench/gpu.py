@@ -88,10 +88,10 @@ def ours(base_cfg, seeds, segments=2):
     updates = cfg.iters_per_segment * cfg.updates_per_iter * seeds
     finite = bool(np.all(np.isfinite(np.asarray(m["q_loss"]))))
     del state
-    return {"seeds": seeds, "policy": cfg.policy, "flows": cfg.num_flows, "segment_s": wall,
+    return {"seeds": seeds, "policy": cfg.policy, "flows": cfg.num_flows, "eval_mode": cfg.eval_mode, "segment_s": wall,
             "env_steps_per_s": steps / wall, "updates_per_s": updates / wall,
             "s_per_agent_per_1M": wall / steps * 1e6, "compile_s": compile_s, "finite": finite,
-            "eval_return_mean": float(np.mean(np.asarray(m["eval_return"])))}
+            "eval_return_mean": float(np.nanmean(np.asarray(m["eval_return"]))) if np.isfinite(m["eval_return"]).any() else None}
 
 
 def parts(base_cfg):
@@ -177,6 +177,7 @@ def _markdown(res):
              "|---|---|---|---|---|---|"]
     for r in res["ours"]:
         name = "ours SAC" if r["policy"] == "gaussian" else f"ours SAC-NF ({r['flows']} {r['policy']})"
+        name += f", eval {r['eval_mode']}"
         lines.append(f"| {name} | {r['seeds']} | {r['env_steps_per_s']:.0f} | {r['updates_per_s']:.0f} | "
                      f"{r['s_per_agent_per_1M']:.1f} | {r['compile_s']:.1f} |")
     if res.get("brax"):
@@ -198,7 +199,7 @@ def run(argv):
     ap.add_argument("--batch", type=int, default=512)
     ap.add_argument("--updates", type=int, default=64, help="gradient updates per iteration")
     ap.add_argument("--buffer", type=int, default=1_048_576)
-    ap.add_argument("--iters", type=int, default=50, help="iterations per timed segment")
+    ap.add_argument("--iters", type=int, default=80, help="iterations per timed segment (80: the fast protocol)")
     ap.add_argument("--eval-episodes", type=int, default=10)
     ap.add_argument("--seeds", default="1,8,64")
     ap.add_argument("--nf-seeds", default="1,64")
@@ -207,6 +208,8 @@ def run(argv):
     ap.add_argument("--precision", default="highest")
     ap.add_argument("--brax-steps", type=int, default=0, help="0 skips Brax's trainer")
     ap.add_argument("--brax-evals", type=int, default=5)
+    ap.add_argument("--eval-modes", default="overlap,end",
+                    help="evaluation modes: every trainer row uses the first; each other one adds a 1-seed SAC row")
     ap.add_argument("--skip-parts", action="store_true")
     ap.add_argument("--out", default="runs/bench")
     args = ap.parse_args(argv)
@@ -217,7 +220,8 @@ def run(argv):
     base = resolve(None, env=args.env, policy="gaussian", flows=0, hidden=(256, 256), critic_hidden=(256, 256),
                    num_envs=args.num_envs, updates_per_iter=args.updates, batch_size=args.batch,
                    buffer_size=args.buffer, start_steps=0, eval_every=eval_every, steps=eval_every * 4,
-                   eval_episodes=args.eval_episodes, alpha=0.05, matmul_precision=args.precision)
+                   eval_episodes=args.eval_episodes, alpha=0.05, matmul_precision=args.precision,
+                   eval_mode=args.eval_modes.split(",")[0])
     res = {"benchmark": "gpu", "date": datetime.date.today().isoformat(), "device": str(jax.devices()[0]),
            "jax": jax.__version__, "settings": vars(args), "ours": []}
 
@@ -247,9 +251,16 @@ def run(argv):
             if s in wanted:
                 res["ours"].append(ours(cfg, s))
                 save()
+    for mode in args.eval_modes.split(",")[1:]:  # the same 1-seed SAC, another evaluation mode
+        res["ours"].append(ours(dataclasses.replace(base, eval_mode=mode), 1))
+        save()
     res["peak_gib"] = _peak_gib()
-    by = {(r["policy"], r["seeds"]): r for r in res["ours"]}
     ratios = {}
+    first = base.eval_mode
+    by = {(r["policy"], r["seeds"]): r for r in res["ours"] if r["eval_mode"] == first}
+    for r in res["ours"]:
+        if r["eval_mode"] != first and ("gaussian", 1) in by:
+            ratios[f"eval_{first}_over_{r['eval_mode']}_1seed"] = by[("gaussian", 1)]["env_steps_per_s"] / r["env_steps_per_s"]
     g1 = by.get(("gaussian", 1))
     if g1 and res.get("brax"):
         ratios["ours_sac_1seed_vs_brax"] = g1["env_steps_per_s"] / res["brax"]["env_steps_per_s"]
