@@ -12,17 +12,29 @@ def test_sacnf_trains_on_mjx_hopper(tmp_path):
                   start_steps=4, eval_every=8, steps=16, eval_episodes=1, episode_length=10,
                   hidden=(16,), critic_hidden=(16,), analysis_every=0, checkpoint_every=0,
                   out=str(tmp_path / "hopper"))
+    assert cfg.eval_mode == "overlap"  # the fast presets' mode: evaluations in flight hold MJX states too
     result = run(cfg, progress=False)
-    assert [r["env_steps"] for r in result.rows] == [8, 8, 16, 16]
-    assert all(np.isfinite(r["q_loss"]) and np.isfinite(r["eval_return"]) for r in result.rows)
-    assert result.rows[-1]["updates"] > 0
+    segments = [r for r in result.rows if r["q_loss"] != ""]
+    drained = [r for r in result.rows if r["q_loss"] == ""]
+    assert [r["env_steps"] for r in segments] == [8, 8, 16, 16]
+    assert all(np.isfinite(r["q_loss"]) for r in segments) and segments[-1]["updates"] > 0
+    # 10-step episodes over 4-iteration segments: nothing finishes within 2 segments, both
+    # evaluations (policies at steps 8 and 16) are finished at the end
+    assert [(r["seed"], r["eval_env_steps"]) for r in drained] == [(0, 8), (1, 8), (0, 16), (1, 16)]
+    assert all(np.isfinite(r["eval_return"]) for r in drained)
     assert result.summary["policy_params"] > 0
-    # the checkpoint holds the MJX physics state (some of its arrays are empty) and restores
+    # the checkpoint holds the MJX physics states (some of their arrays are empty), those of the
+    # evaluations in flight included, and restores
     import dataclasses
 
     more = run(dataclasses.replace(cfg, steps=24), resume=True, progress=False)
-    assert [r["env_steps"] for r in more.rows][-2:] == [24, 24]
-    assert more.rows[:4] == result.rows
+    assert [r["env_steps"] for r in more.rows if r["q_loss"] != ""][-2:] == [24, 24]
+    assert more.rows[:4] == segments
+    evals = lambda rows: {(r["seed"], r["eval_env_steps"]): r["eval_return"] for r in rows if r["eval_return"] != ""}
+    first, second = evals(result.rows), evals(more.rows)
+    assert sorted(second) == [(s, t) for s in (0, 1) for t in (8, 16, 24)]
+    for k in first:
+        np.testing.assert_allclose(second[k], first[k], rtol=1e-5, atol=1e-5)
 
 
 @pytest.mark.mjx
