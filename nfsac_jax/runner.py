@@ -230,7 +230,7 @@ def _rows_from_metrics(m: dict, seeds: int, wall_s: float) -> list:
     return rows
 
 
-def _drained_rows(program: Program, state, seeds: int, wall_s: float) -> list:
+def _drained_rows(program: Program, state, seeds: int, wall_s: float, last_ckpt: Optional[str]) -> list:
     """Rows of the evaluations in flight at the end of a run (eval_mode overlap), finished by
     `Program.drain`; oldest first. Training metrics are empty in these rows."""
     means, stds, started = jax.device_get(jax.jit(jax.vmap(program.drain))(state))
@@ -241,7 +241,7 @@ def _drained_rows(program: Program, state, seeds: int, wall_s: float) -> list:
             if started[s, c] < 0:
                 continue
             if not math.isfinite(float(means[s, c])):
-                raise NonFiniteError("eval_return", s, int(started[s, c]), None)
+                raise NonFiniteError("eval_return", s, int(started[s, c]), last_ckpt)
             row = {name: "" for name in CSV_COLUMNS}
             row.update(seed=s, env_steps=int(steps[s]), updates=int(updates[s]), wall_s=round(wall_s, 3),
                        eval_return=float(means[s, c]), eval_return_std=float(stds[s, c]),
@@ -330,7 +330,7 @@ def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bo
                 last_ckpt = os.path.join(out, "checkpoints", str(done_steps))
 
     if cfg.eval_mode == "overlap":  # the evaluations still in flight, finished here
-        rows.extend(_drained_rows(program, state, cfg.seeds, wall()))
+        rows.extend(_drained_rows(program, state, cfg.seeds, wall(), last_ckpt))
         if out is not None:
             atomic_write(os.path.join(out, "metrics.csv"), _csv_text(rows))
     summary = summarize(rows, cfg.seeds, wall())

@@ -435,7 +435,9 @@ def build(cfg: Config) -> Program:
 
 
 def make_train(cfg: Config):
-    """`train(key) -> (final TrainState, metrics stacked over segments)`; pure: jit and vmap it."""
+    """`train(key) -> (final TrainState, metrics stacked over segments)`; pure: jit and vmap it.
+    With eval_mode overlap the last evaluations are still in flight in the final state:
+    `train.program.drain(state)` finishes them."""
     program = build(cfg)
 
     def train(key):
