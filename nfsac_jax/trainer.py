@@ -58,6 +58,12 @@ class EvalCohorts:
     slot: jax.Array       # int32 []
 
 
+def _accumulate(ret, alive, stepped):
+    """Evaluation returns after one step: add the reward of the episodes still running, then mark
+    the ones this step ended. where, not multiply: a finished physics state may hold NaNs."""
+    return ret + jnp.where(alive, stepped.reward, 0.0), alive & (stepped.done <= 0)
+
+
 def _labels(params):
     out = {}
     for name, sub in params.items():
@@ -265,7 +271,8 @@ class Program:
     def _step_with_cohorts(self, env_state, action, evals: EvalCohorts):
         """One batched step of the training envs and every evaluation episode in flight: one
         vmapped env.step over num_envs + C*E environments (on a GPU that costs what num_envs alone
-        costs), then split back."""
+        costs), then split back. The concatenate/split copies the env states (MJX data, a few KB
+        per env) every iteration; keeping both in one array would avoid that, not measured yet."""
         c, e = evals.ret.shape
         n = self.cfg.num_envs
         eval_action = jax.vmap(self.policy.deterministic_action)(evals.policy, evals.env_state.obs)
@@ -278,9 +285,8 @@ class Program:
 
     @staticmethod
     def _cohort_step_done(evals: EvalCohorts, stepped) -> EvalCohorts:
-        # where, not multiply: a finished physics state may hold NaNs that must not leak.
-        ret = evals.ret + jnp.where(evals.alive, stepped.reward, 0.0)
-        return evals.replace(env_state=stepped, ret=ret, alive=evals.alive & (stepped.done <= 0))
+        ret, alive = _accumulate(evals.ret, evals.alive, stepped)
+        return evals.replace(env_state=stepped, ret=ret, alive=alive)
 
     def _eval_reset(self, key):
         """The episode `evaluate` starts from `key` (eval_env.reset(key)), in an auto-resetting state
@@ -330,10 +336,7 @@ class Program:
             t, s, ret, alive = carry
             a = self.policy.deterministic_action(policy_params, s.obs)
             s = jax.vmap(self.eval_env.step)(s, a)
-            # where, not multiply: a finished physics state may hold NaNs that must not leak.
-            ret = ret + jnp.where(alive, s.reward, 0.0)
-            alive = alive & (s.done <= 0)
-            return t + 1, s, ret, alive
+            return (t + 1, s, *_accumulate(ret, alive, s))
 
         def running(carry):
             # Stop once every episode has ended: early in training most end long before the limit,
@@ -363,12 +366,14 @@ class Program:
         return obs, alive, rewards.swapaxes(0, 1)
 
     # ------------------------------------------------------------ policy shape during training
-    def shape_kl(self, policy_params, obs, key):
-        """The paper's KL between the standardised policy and N(0, I), averaged over the states
-        `obs` (sampled from replay) with `analysis_samples` samples each, on the flow's output
+    def shape_kl(self, policy_params, replay, key):
+        """The paper's KL between the standardised policy and N(0, I), averaged over
+        `analysis_states` replay states with `analysis_samples` samples each, on the flow's output
         (before tanh), where a Gaussian policy gives 0. States go 50 at a time (lax.map), so the
         memory this needs stays small however many states and samples are asked for."""
         n = self.cfg.analysis_samples
+        key, k_states = jax.random.split(key)
+        obs = replay_lib.sample(replay, k_states, self.cfg.analysis_states).obs
 
         def one_state(args):
             o, k = args
@@ -405,10 +410,8 @@ class Program:
             eval_return = jnp.where(none, jnp.nan, eval_return)
             eval_std = jnp.where(none, jnp.nan, eval_std)
         if self.cfg.analysis_every > 0:
-            k_states, k_kl = jax.random.split(jax.random.fold_in(k_eval, 1))
-            kl_obs = replay_lib.sample(state.replay, k_states, self.cfg.analysis_states).obs
             kl = jax.lax.cond(jnp.asarray(analyse),
-                              lambda: self.shape_kl(state.params["policy"], kl_obs, k_kl),
+                              lambda: self.shape_kl(state.params["policy"], state.replay, jax.random.fold_in(k_eval, 1)),
                               lambda: jnp.asarray(jnp.nan, jnp.float32))
         else:  # off: not even compiled (a branch not taken still reserves its memory)
             kl = jnp.asarray(jnp.nan, jnp.float32)
