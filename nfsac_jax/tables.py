@@ -21,17 +21,51 @@ TABLES = {
 
 
 def find_runs(roots) -> dict[str, str]:
-    """preset name -> run folder (the most recently finished one if several)."""
-    found = {}
+    """preset name -> run folder (the most recently finished one if several). A preset with no
+    finished folder (summary.json) maps to its unfinished one (metrics.csv only: a run stopped or
+    still going), read by `_summary_of`; finished folders always win."""
+    found, unfinished = {}, {}
     for root in roots:
         for folder, _, files in os.walk(root):
-            if "config.json" in files and "summary.json" in files:
-                with open(os.path.join(folder, "config.json")) as f:
-                    preset = json.load(f).get("preset")
-                if preset and (preset not in found or os.path.getmtime(os.path.join(folder, "summary.json"))
-                               > os.path.getmtime(os.path.join(found[preset], "summary.json"))):
-                    found[preset] = folder
-    return found
+            if "config.json" not in files:
+                continue
+            finished = "summary.json" in files
+            if not finished and "metrics.csv" not in files:
+                continue
+            with open(os.path.join(folder, "config.json")) as f:
+                preset = json.load(f).get("preset")
+            if not preset:
+                continue
+            pool = found if finished else unfinished
+            stamp = os.path.join(folder, "summary.json" if finished else "metrics.csv")
+            if preset not in pool or os.path.getmtime(stamp) > os.path.getmtime(
+                    os.path.join(pool[preset], "summary.json" if finished else "metrics.csv")):
+                pool[preset] = folder
+    return {**unfinished, **found}
+
+
+def _summary_of(folder: str) -> dict:
+    """summary.json of a finished run; for an unfinished one, the same figures from its
+    metrics.csv (best evaluation per seed, mean and std over seeds) with "finished": False."""
+    path = os.path.join(folder, "summary.json")
+    if os.path.exists(path):
+        with open(path) as f:
+            return dict(json.load(f), finished=True)
+    from nfsac_jax.runner import summarize
+
+    with open(os.path.join(folder, "metrics.csv"), newline="") as f:
+        rows = [{"seed": int(r["seed"]), "env_steps": int(r["env_steps"]),
+                 "eval_return": float(r["eval_return"]) if r.get("eval_return") else ""}
+                for r in csv.DictReader(f)]
+        f.seek(0)
+        # the step of the last evaluated policy (eval_mode overlap reports evaluations late)
+        evaluated = max((int(r.get("eval_env_steps") or r["env_steps"]) for r in csv.DictReader(f)
+                         if r.get("eval_return")), default=0)
+    seeds = max((r["seed"] for r in rows), default=-1) + 1
+    with open(os.path.join(folder, "config.json")) as f:
+        params = json.load(f).get("policy_params")
+    return dict(summarize(rows, seeds, wall_s=float("nan")), policy_params=params, finished=False,
+                evaluated_steps=evaluated)
 
 
 def _rows_of(table):
@@ -63,11 +97,14 @@ def build(table: str, roots, protocol: str = "fast") -> tuple[str, str, list[dic
             if folder is None:
                 cells.append("-")
                 continue
-            with open(os.path.join(folder, "summary.json")) as f:
-                s = json.load(f)
-            cells.append(f"{s['max_eval_return_mean']:.0f} +- {s['max_eval_return_std']:.0f}")
+            s = _summary_of(folder)
+            cell = f"{s['max_eval_return_mean']:.0f} +- {s['max_eval_return_std']:.0f}"
+            if not s["finished"]:
+                cell += (f" (unfinished: {s['env_steps'] / 1000:.0f}k steps, "
+                         f"evaluated to {s['evaluated_steps'] / 1000:.0f}k)")
+            cells.append(cell)
             rec[f"{head}_mean"], rec[f"{head}_std"] = s["max_eval_return_mean"], s["max_eval_return_std"]
-            rec[f"{head}_steps"] = s["env_steps"]
+            rec[f"{head}_steps"], rec[f"{head}_finished"] = s["env_steps"], s["finished"]
             params[agent] = s.get("policy_params")
         if ratio:
             a, b = params.get(ratio[0]), params.get(ratio[1])
@@ -82,5 +119,7 @@ def build(table: str, roots, protocol: str = "fast") -> tuple[str, str, list[dic
     writer.writeheader()
     writer.writerows(records)
     note = (f"\nBest average evaluation return (deterministic policy), mean +- std over seeds; "
-            f"protocol {protocol}.\n")
+            f"protocol {protocol}. A cell marked unfinished is read from the metrics.csv of a run that has "
+            f"not finished (no summary.json): its best evaluation so far, with the environment steps trained and those of the last "
+            f"evaluated policy.\n")
     return "\n".join(lines) + "\n" + note, buf.getvalue(), records

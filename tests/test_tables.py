@@ -53,3 +53,21 @@ def test_table_command_and_curves_figure(tmp_path, capsys):
     assert main(["figure", "curves", a, b, "--out", root]) == 0
     assert os.path.getsize(os.path.join(root, "curves.png")) > 5000
     assert main(["figure", "nope", a]) == 2
+
+
+def test_unfinished_run_is_read_from_metrics_and_marked(tmp_path):
+    # a run stopped before its end has config.json and metrics.csv but no summary.json
+    root = str(tmp_path)
+    d = fake_run(root, "walker2d-sacnf-fast", [800.0, 1000.0], 3_861)
+    os.remove(os.path.join(d, "summary.json"))
+    with open(os.path.join(d, "metrics.csv"), "a") as f:
+        f.write("0,92160,,\n1,92160,,\n")  # eval_mode overlap: segments with no finished evaluation
+    md, _, records = build("mujoco", [root], "fast")
+    row = [line for line in md.splitlines() if line.startswith("| walker2d")][0]
+    assert row == "| walker2d | - | 900 +- 100 (unfinished: 92k steps, evaluated to 82k) | - | - |"
+    rec = [r for r in records if r["task"] == "walker2d"][0]
+    assert rec["SAC-NF_finished"] is False and rec["SAC-NF_steps"] == 92160
+    # a finished folder of the same preset wins over the unfinished one
+    fake_run(os.path.join(root, "later"), "walker2d-sacnf-fast", [500.0, 700.0], 3_861)
+    md, _, _ = build("mujoco", [root], "fast")
+    assert "| walker2d | - | 600 +- 100 | - | - |" in md
