@@ -91,6 +91,7 @@ def ours(base_cfg, seeds, segments=2):
     return {"seeds": seeds, "policy": cfg.policy, "flows": cfg.num_flows, "eval_mode": cfg.eval_mode, "segment_s": wall,
             "env_steps_per_s": steps / wall, "updates_per_s": updates / wall,
             "s_per_agent_per_1M": wall / steps * 1e6, "compile_s": compile_s, "finite": finite,
+            "peak_gib_so_far": _peak_gib(),
             "eval_return_mean": float(np.nanmean(np.asarray(m["eval_return"]))) if np.isfinite(m["eval_return"]).any() else None}
 
 
@@ -171,6 +172,48 @@ def brax_sac(env_name, args):
             "total_s": total, "steps": s2, "updates_per_s": (s2 - s1) / args.num_envs * args.updates / (t2 - t1)}
 
 
+def _ratios(res):
+    """Every target ratio whose two rows exist so far (all measured in this process)."""
+    ratios = {}
+    first = res["settings"]["eval_modes"].split(",")[0]
+    by = {(r["policy"], r["seeds"]): r for r in res["ours"] if r["eval_mode"] == first}
+    for r in res["ours"]:
+        if r["eval_mode"] != first and ("gaussian", 1) in by:
+            ratios[f"eval_{first}_over_{r['eval_mode']}_1seed"] = by[("gaussian", 1)]["env_steps_per_s"] / r["env_steps_per_s"]
+    g1 = by.get(("gaussian", 1))
+    if g1 and res.get("brax"):
+        ratios["ours_sac_1seed_vs_brax"] = g1["env_steps_per_s"] / res["brax"]["env_steps_per_s"]
+    for s in (1, 64):
+        if ("radial", s) in by and ("gaussian", s) in by:
+            ratios[f"nf_time_over_sac_{s}seeds"] = by[("gaussian", s)]["env_steps_per_s"] / by[("radial", s)]["env_steps_per_s"]
+    if g1 and ("gaussian", 64) in by:
+        ratios["aggregate_64_over_1"] = by[("gaussian", 64)]["env_steps_per_s"] / g1["env_steps_per_s"]
+    if g1 and res.get("parts"):
+        iter_ms = 1e3 * g1["segment_s"] / res["settings"]["iters"]
+        ratios["loop_overhead_vs_parts"] = iter_ms / res["parts"]["sum_ms"] - 1.0
+    return ratios
+
+
+def _targets(res):
+    """(name, measured, bound, at_least) for each target whose rows exist so far."""
+    r, out = res["ratios"], []
+    if "ours_sac_1seed_vs_brax" in r:
+        out.append(("ours SAC / Brax SAC env steps/s, 1 seed", r["ours_sac_1seed_vs_brax"], 2.0, True))
+    for s in (1, 64):
+        if f"nf_time_over_sac_{s}seeds" in r:
+            out.append((f"SAC-NF time / SAC time, {s} seeds", r[f"nf_time_over_sac_{s}seeds"], 1.15, False))
+    if "aggregate_64_over_1" in r:
+        out.append(("64 seeds / 1 seed aggregate env steps/s", r["aggregate_64_over_1"], 20.0, True))
+    big = [row for row in res["ours"] if row["seeds"] >= 64 and row["policy"] == "gaussian"]
+    if big:
+        out.append(("s per agent per 1M steps, >= 64 seeds", min(b["s_per_agent_per_1M"] for b in big), 5.0, False))
+    if "loop_overhead_vs_parts" in r:
+        out.append(("loop overhead beyond its parts, 1 seed", r["loop_overhead_vs_parts"], 0.20, False))
+    if res["ours"]:
+        out.append(("compile s (slowest trainer row)", max(row["compile_s"] for row in res["ours"]), 60.0, False))
+    return out
+
+
 def _markdown(res):
     lines = [f"device: {res['device']}  date: {res['date']}  jax {res['jax']}",
              "", "| trainer | seeds | env steps/s | updates/s | s per agent per 1M steps | compile s |",
@@ -185,6 +228,15 @@ def _markdown(res):
         lines.append(f"| Brax SAC | 1 | {b['env_steps_per_s']:.0f} | {b['updates_per_s']:.0f} | "
                      f"{1e6 / b['env_steps_per_s']:.1f} | {b['first_result_s']:.1f} (to first result) |")
     lines += ["", "ratios: " + ", ".join(f"{k} {v:.2f}" for k, v in res["ratios"].items())]
+    lines += ["", "| target (issue 7) | measured | met |", "|---|---|---|"]
+    for name, value, bound, at_least in _targets(res):
+        lines.append(f"| {name} {'>=' if at_least else '<='} {bound:g} | {value:.2f} | "
+                     f"{'yes' if (value >= bound if at_least else value <= bound) else 'NO'} |")
+    if res.get("env_alone"):
+        lines += ["", "task alone, random actions: " + ", ".join(
+            f"{n} envs {v['env_steps_per_s']:.0f} steps/s (compile {v['compile_s']:.1f} s)" for n, v in res["env_alone"].items())]
+    if res.get("peak_gib") is not None:
+        lines += ["", f"peak device memory of the process: {res['peak_gib']:.2f} GiB"]
     if res.get("parts"):
         lines += ["", "one iteration, one seed, parts alone (ms): " + ", ".join(f"{k} {v:.2f}" for k, v in res["parts"].items())]
     return "\n".join(lines) + "\n"
@@ -226,8 +278,12 @@ def run(argv):
            "jax": jax.__version__, "settings": vars(args), "ours": []}
 
     def save():
+        # after every row, JSON and table both: a time limit leaves whatever was measured so far
+        res["ratios"] = _ratios(res)
         with open(os.path.join(args.out, "gpu.json"), "w") as f:
             json.dump(res, f, indent=2)
+        with open(os.path.join(args.out, "gpu.md"), "w") as f:
+            f.write(_markdown(res))
 
     if args.env_counts:
         res["env_alone"] = env_rates(args.env, [int(c) for c in args.env_counts.split(",")])
@@ -255,25 +311,5 @@ def run(argv):
         res["ours"].append(ours(dataclasses.replace(base, eval_mode=mode), 1))
         save()
     res["peak_gib"] = _peak_gib()
-    ratios = {}
-    first = base.eval_mode
-    by = {(r["policy"], r["seeds"]): r for r in res["ours"] if r["eval_mode"] == first}
-    for r in res["ours"]:
-        if r["eval_mode"] != first and ("gaussian", 1) in by:
-            ratios[f"eval_{first}_over_{r['eval_mode']}_1seed"] = by[("gaussian", 1)]["env_steps_per_s"] / r["env_steps_per_s"]
-    g1 = by.get(("gaussian", 1))
-    if g1 and res.get("brax"):
-        ratios["ours_sac_1seed_vs_brax"] = g1["env_steps_per_s"] / res["brax"]["env_steps_per_s"]
-    for s in (1, 64):
-        if ("radial", s) in by and ("gaussian", s) in by:
-            ratios[f"nf_time_over_sac_{s}seeds"] = by[("gaussian", s)]["env_steps_per_s"] / by[("radial", s)]["env_steps_per_s"]
-    if g1 and ("gaussian", 64) in by:
-        ratios["aggregate_64_over_1"] = by[("gaussian", 64)]["env_steps_per_s"] / g1["env_steps_per_s"]
-    if g1 and res.get("parts"):
-        iter_ms = 1e3 * g1["segment_s"] / args.iters
-        ratios["loop_overhead_vs_parts"] = iter_ms / res["parts"]["sum_ms"] - 1.0
-    res["ratios"] = ratios
     save()
-    with open(os.path.join(args.out, "gpu.md"), "w") as f:
-        f.write(_markdown(res))
     return res
