@@ -64,6 +64,11 @@ def _summary_of(folder: str) -> dict:
     seeds = max((r["seed"] for r in rows), default=-1) + 1
     with open(os.path.join(folder, "config.json")) as f:
         params = json.load(f).get("policy_params")
+    if not evaluated:  # no finished evaluation yet: no figures to summarise
+        nan = float("nan")
+        return {"max_eval_return_mean": nan, "max_eval_return_std": nan, "policy_params": params,
+                "env_steps": max((r["env_steps"] for r in rows), default=0), "finished": False,
+                "evaluated_steps": 0}
     return dict(summarize(rows, seeds, wall_s=float("nan")), policy_params=params, finished=False,
                 evaluated_steps=evaluated)
 
@@ -99,7 +104,9 @@ def build(table: str, roots, protocol: str = "fast") -> tuple[str, str, list[dic
                 continue
             s = _summary_of(folder)
             cell = f"{s['max_eval_return_mean']:.0f} +- {s['max_eval_return_std']:.0f}"
-            if not s["finished"]:
+            if not s["finished"] and not s["evaluated_steps"]:  # started, nothing evaluated yet
+                cell = f"- (unfinished: {s['env_steps'] / 1000:.0f}k steps, no evaluation yet)"
+            elif not s["finished"]:
                 cell += (f" (unfinished: {s['env_steps'] / 1000:.0f}k steps, "
                          f"evaluated to {s['evaluated_steps'] / 1000:.0f}k)")
             cells.append(cell)

@@ -71,3 +71,13 @@ def test_unfinished_run_is_read_from_metrics_and_marked(tmp_path):
     fake_run(os.path.join(root, "later"), "walker2d-sacnf-fast", [500.0, 700.0], 3_861)
     md, _, _ = build("mujoco", [root], "fast")
     assert "| walker2d | - | 600 +- 100 | - | - |" in md
+
+
+def test_unfinished_run_without_an_evaluation_yet(tmp_path):
+    root = str(tmp_path)
+    d = fake_run(root, "ant-sac-fast", [1.0, 2.0], 70_406)
+    os.remove(os.path.join(d, "summary.json"))
+    with open(os.path.join(d, "metrics.csv"), "w") as f:  # overlap mode, first segments: no evaluation
+        f.write("seed,env_steps,eval_return,eval_env_steps\n0,10240,,\n1,10240,,\n")
+    md, _, _ = build("mujoco", [root], "fast")
+    assert "| ant | - (unfinished: 10k steps, no evaluation yet) | - | - | - |" in md
