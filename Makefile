@@ -122,8 +122,11 @@ tables: table-mujoco table-sparse table-pybullet table-ablation
 curves: $(STAMP)
 	$(BIN)/nfsac figure all $(RUNS)
 
+# every row of issue 7's table: ours at 1/8/64 seeds, SAC-NF at 1/64, Brax's trainer, both
+# evaluation modes and both Adam layouts (1 seed); an estimated ~15 min on an H100
+BENCH_GPU_ARGS ?= --brax-steps 100000 --brax-evals 3 --eval-modes overlap,end --optimizer-layouts per_leaf,flat
 bench-gpu: $(STAMP)
-	$(BIN)/nfsac bench gpu --out $(RUNS)/bench
+	$(BIN)/nfsac bench gpu --out $(RUNS)/bench $(BENCH_GPU_ARGS)
 
 bench: bench-flows bench-update
 

@@ -56,6 +56,8 @@ _TRAIN_FLAGS = [
     ("--analysis-states", "analysis_states", int, "replay states for that KL"),
     ("--analysis-samples", "analysis_samples", int, "samples per state for that KL"),
     ("--matmul-precision", "matmul_precision", str, "default | high | highest"),
+    ("--optimizer-layout", "optimizer_layout", str, "per_leaf (Adam leaf by leaf) | flat (one vector per group: "
+     "the same updates, fewer GPU kernels)"),
     ("--eval-mode", "eval_mode", str, "end (evaluate after each segment) | overlap (evaluation episodes step with "
      "the next segments' training environments; reported when they finish)"),
     ("--out", "out", str, "run folder"),

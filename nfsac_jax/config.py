@@ -19,6 +19,7 @@ CRITICS = ("q", "v")
 ALGOS = ("sac", "td3")
 PRECISIONS = ("default", "high", "highest")
 EVAL_MODES = ("end", "overlap")
+OPTIMIZER_LAYOUTS = ("per_leaf", "flat")
 
 
 class ConfigError(ValueError):
@@ -86,6 +87,10 @@ class Config:
     analysis_samples: int = 500          # Monte Carlo samples per state
     keep: int = 2                        # checkpoints kept
     matmul_precision: str = "highest"    # TF32 can hurt RL stability: highest by default
+    # per_leaf: Adam leaf by leaf. flat: each group's Adam on one vector of its leaves (optax.flatten):
+    # the same updates in fewer compiled kernels, for the latency-bound GPU update; on the 2-core CPU
+    # it measured +6-10% time for Gaussian SAC and -2-6% for SAC-NF (docs/BENCHMARKS.md), so not the default.
+    optimizer_layout: str = "per_leaf"
     out: Optional[str] = None
 
     # ---- derived quantities (not fields) ----
@@ -210,6 +215,7 @@ def validate(cfg: Config) -> Config:
     _choice("critic", cfg.critic, CRITICS)
     _choice("matmul_precision", cfg.matmul_precision, PRECISIONS)
     _choice("eval_mode", cfg.eval_mode, EVAL_MODES)
+    _choice("optimizer_layout", cfg.optimizer_layout, OPTIMIZER_LAYOUTS)
     _int_at_least("flows", cfg.flows, 0)
     if cfg.policy != "gaussian" and cfg.flows < 1:
         raise ConfigError("flows", f"policy {cfg.policy} needs flows >= 1 (use --policy gaussian for none)")

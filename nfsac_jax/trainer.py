@@ -11,7 +11,7 @@ deterministic episodes, all compiled. `train(key)` scans over all segments. The 
 """
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Optional
 
 import jax
 import jax.numpy as jnp
@@ -75,16 +75,27 @@ def _labels(params):
     return out
 
 
-def make_optimizer(cfg: Config) -> optax.GradientTransformation:
-    """One multi_transform: V, Q, base policy theta, flows phi and alpha each with its own rate."""
+def make_optimizer(cfg: Config, flat: Optional[bool] = None) -> optax.GradientTransformation:
+    """One multi_transform: V, Q, base policy theta, flows phi and alpha each with its own rate.
+
+    flat (default: cfg.optimizer_layout == "flat"): each group's Adam runs on one vector of all its
+    leaves (optax.flatten) rather than leaf by leaf: the same elementwise arithmetic, so the same
+    updates (tests/test_optimizer.py), in fewer compiled kernels (XLA CPU, one hopper-sized update:
+    153 -> 130 fusions for Gaussian SAC, 485 -> 405 with 5 radial flows, whose three small leaves
+    per layer each get their own Adam kernels). Why it may matter: on a GPU the update is
+    latency-bound (docs/BENCHMARKS.md); the GPU effect is not measured yet."""
+    if flat is None:
+        flat = cfg.optimizer_layout == "flat"
+    wrap = optax.flatten if flat else (lambda tx: tx)
     phi = optax.adam(cfg.lr_of("phi"))
     if cfg.flow_weight_decay > 0:
         phi = optax.chain(optax.add_decayed_weights(cfg.flow_weight_decay), phi)
     groups = {
-        "theta": optax.adam(cfg.lr_of("theta")),
-        "phi": phi,
-        "q": optax.adam(cfg.lr_of("q")),
-        "v": optax.adam(cfg.lr_of("v")),
+        "theta": wrap(optax.adam(cfg.lr_of("theta"))),
+        # optax.flatten cannot concatenate an empty group (no flows; no V with twin-Q critics)
+        "phi": wrap(phi) if cfg.num_flows else phi,
+        "q": wrap(optax.adam(cfg.lr_of("q"))),
+        "v": wrap(optax.adam(cfg.lr_of("v"))) if cfg.critic == "v" else optax.adam(cfg.lr_of("v")),
         "log_alpha": optax.adam(cfg.lr_of("alpha")) if cfg.autotune else optax.set_to_zero(),
     }
     return optax.multi_transform(groups, _labels)

@@ -24,6 +24,12 @@ def main(argv: list[str] | None = None) -> int:
     if name not in BENCHMARKS:
         print(f"nfsac bench: unknown benchmark {name!r}; allowed: {', '.join(BENCHMARKS)}", file=sys.stderr)
         return 2
-    result = importlib.import_module(BENCHMARKS[name]).run(rest)
+    from nfsac_jax.config import ConfigError
+
+    try:
+        result = importlib.import_module(BENCHMARKS[name]).run(rest)
+    except ConfigError as err:  # a bad setting: one line, exit 2, before any compilation
+        print(f"nfsac bench {name}: error: {err}", file=sys.stderr)
+        return 2
     print(json.dumps(result, indent=2))
     return 0

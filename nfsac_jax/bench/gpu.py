@@ -88,7 +88,8 @@ def ours(base_cfg, seeds, segments=2):
     updates = cfg.iters_per_segment * cfg.updates_per_iter * seeds
     finite = bool(np.all(np.isfinite(np.asarray(m["q_loss"]))))
     del state
-    return {"seeds": seeds, "policy": cfg.policy, "flows": cfg.num_flows, "eval_mode": cfg.eval_mode, "segment_s": wall,
+    return {"seeds": seeds, "policy": cfg.policy, "flows": cfg.num_flows, "eval_mode": cfg.eval_mode,
+            "optimizer_layout": cfg.optimizer_layout, "segment_s": wall,
             "env_steps_per_s": steps / wall, "updates_per_s": updates / wall,
             "s_per_agent_per_1M": wall / steps * 1e6, "compile_s": compile_s, "finite": finite,
             "peak_gib_so_far": _peak_gib(),
@@ -176,10 +177,22 @@ def _ratios(res):
     """Every target ratio whose two rows exist so far (all measured in this process)."""
     ratios = {}
     first = res["settings"]["eval_modes"].split(",")[0]
-    by = {(r["policy"], r["seeds"]): r for r in res["ours"] if r["eval_mode"] == first}
-    for r in res["ours"]:
+    layout = res["settings"]["optimizer_layouts"].split(",")[0]
+    main_rows = [r for r in res["ours"] if r.get("optimizer_layout", layout) == layout]
+    by = {(r["policy"], r["seeds"]): r for r in main_rows if r["eval_mode"] == first}
+    for r in main_rows:
         if r["eval_mode"] != first and ("gaussian", 1) in by:
             ratios[f"eval_{first}_over_{r['eval_mode']}_1seed"] = by[("gaussian", 1)]["env_steps_per_s"] / r["env_steps_per_s"]
+    other = {}
+    for r in res["ours"]:
+        if r.get("optimizer_layout", layout) != layout and r["seeds"] == 1:
+            other[(r["optimizer_layout"], r["policy"])] = r
+    for (lay, pol), r in other.items():
+        name = "sac" if pol == "gaussian" else "nf"
+        if (pol, 1) in by:  # speed of the other layout over the first, same row otherwise
+            ratios[f"{lay}_over_{layout}_{name}_1seed"] = r["env_steps_per_s"] / by[(pol, 1)]["env_steps_per_s"]
+        if name == "nf" and (lay, "gaussian") in other:
+            ratios[f"nf_time_over_sac_1seeds_{lay}"] = other[(lay, "gaussian")]["env_steps_per_s"] / r["env_steps_per_s"]
     g1 = by.get(("gaussian", 1))
     if g1 and res.get("brax"):
         ratios["ours_sac_1seed_vs_brax"] = g1["env_steps_per_s"] / res["brax"]["env_steps_per_s"]
@@ -221,6 +234,8 @@ def _markdown(res):
     for r in res["ours"]:
         name = "ours SAC" if r["policy"] == "gaussian" else f"ours SAC-NF ({r['flows']} {r['policy']})"
         name += f", eval {r['eval_mode']}"
+        if r.get("optimizer_layout", "per_leaf") != "per_leaf":
+            name += f", {r['optimizer_layout']} Adam"
         lines.append(f"| {name} | {r['seeds']} | {r['env_steps_per_s']:.0f} | {r['updates_per_s']:.0f} | "
                      f"{r['s_per_agent_per_1M']:.1f} | {r['compile_s']:.1f} |")
     if res.get("brax"):
@@ -243,7 +258,7 @@ def _markdown(res):
 
 
 def run(argv):
-    from nfsac_jax.config import resolve
+    from nfsac_jax.config import resolve, validate
 
     ap = argparse.ArgumentParser(prog="nfsac bench gpu")
     ap.add_argument("--env", default="hopper")
@@ -262,18 +277,26 @@ def run(argv):
     ap.add_argument("--brax-evals", type=int, default=5)
     ap.add_argument("--eval-modes", default="overlap,end",
                     help="evaluation modes: every trainer row uses the first; each other one adds a 1-seed SAC row")
+    ap.add_argument("--optimizer-layouts", default="per_leaf",
+                    help="Adam layouts (per_leaf, flat): every row uses the first; each other one adds a "
+                         "1-seed SAC and SAC-NF pair")
     ap.add_argument("--skip-parts", action="store_true")
     ap.add_argument("--out", default="runs/bench")
     args = ap.parse_args(argv)
     jax.config.update("jax_default_matmul_precision", args.precision)
-    os.makedirs(args.out, exist_ok=True)
 
     eval_every = args.num_envs * args.iters
     base = resolve(None, env=args.env, policy="gaussian", flows=0, hidden=(256, 256), critic_hidden=(256, 256),
                    num_envs=args.num_envs, updates_per_iter=args.updates, batch_size=args.batch,
                    buffer_size=args.buffer, start_steps=0, eval_every=eval_every, steps=eval_every * 4,
                    eval_episodes=args.eval_episodes, alpha=0.05, matmul_precision=args.precision,
-                   eval_mode=args.eval_modes.split(",")[0])
+                   eval_mode=args.eval_modes.split(",")[0],
+                   optimizer_layout=args.optimizer_layouts.split(",")[0])
+    for mode in args.eval_modes.split(","):  # bad values fail here, before any compilation
+        validate(dataclasses.replace(base, eval_mode=mode))
+    for layout in args.optimizer_layouts.split(","):
+        validate(dataclasses.replace(base, optimizer_layout=layout))
+    os.makedirs(args.out, exist_ok=True)
     res = {"benchmark": "gpu", "date": datetime.date.today().isoformat(), "device": str(jax.devices()[0]),
            "jax": jax.__version__, "settings": vars(args), "ours": []}
 
@@ -310,6 +333,10 @@ def run(argv):
     for mode in args.eval_modes.split(",")[1:]:  # the same 1-seed SAC, another evaluation mode
         res["ours"].append(ours(dataclasses.replace(base, eval_mode=mode), 1))
         save()
+    for layout in args.optimizer_layouts.split(",")[1:]:  # the 1-seed pair, another Adam layout
+        for cfg in (base, nf):
+            res["ours"].append(ours(dataclasses.replace(cfg, optimizer_layout=layout), 1))
+            save()
     res["peak_gib"] = _peak_gib()
     save()
     return res
