@@ -89,7 +89,7 @@ class Config:
     matmul_precision: str = "highest"    # TF32 can hurt RL stability: highest by default
     # per_leaf: Adam leaf by leaf. flat: each group's Adam on one vector of its leaves (optax.flatten):
     # the same updates in fewer compiled kernels, for the latency-bound GPU update; on the 2-core CPU
-    # it measured +6-10% time for Gaussian SAC and -2-6% for SAC-NF (docs/BENCHMARKS.md), so not the default.
+    # no faster (docs/BENCHMARKS.md) and not measured on a GPU yet, so not the default.
     optimizer_layout: str = "per_leaf"
     out: Optional[str] = None
 

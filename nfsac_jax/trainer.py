@@ -81,8 +81,8 @@ def make_optimizer(cfg: Config, flat: Optional[bool] = None) -> optax.GradientTr
     flat (default: cfg.optimizer_layout == "flat"): each group's Adam runs on one vector of all its
     leaves (optax.flatten) rather than leaf by leaf: the same elementwise arithmetic, so the same
     updates (tests/test_optimizer.py), in fewer compiled kernels (XLA CPU, one hopper-sized update:
-    153 -> 130 fusions for Gaussian SAC, 485 -> 405 with 5 radial flows, whose three small leaves
-    per layer each get their own Adam kernels). Why it may matter: on a GPU the update is
+    151 -> 132 fusions for Gaussian SAC, 483 -> 407 with 5 radial flows, whose three small leaves
+    per layer each get their own Adam kernels; `nfsac bench update --optimizer-layouts per_leaf,flat`). Why it may matter: on a GPU the update is
     latency-bound (docs/BENCHMARKS.md); the GPU effect is not measured yet."""
     if flat is None:
         flat = cfg.optimizer_layout == "flat"

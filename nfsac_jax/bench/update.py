@@ -30,10 +30,10 @@ class _Shape:
         return self
 
 
-def _time_update(policy, flows, args):
+def _time_update(policy, flows, args, layout="per_leaf"):
     cfg = resolve(None, env="four_goals", policy=policy, flows=flows, hidden=tuple(args.hidden),
                   critic_hidden=tuple(args.critic_hidden), batch_size=args.batch, buffer_size=10_000,
-                  base="conditional", critic=args.critic)
+                  base="conditional", critic=args.critic, optimizer_layout=layout)
     p = Program(cfg, env=_Shape(args.obs, args.act))
     key = jax.random.PRNGKey(0)
     params = {"policy": p.policy.init(key, p.obs_size), "q": p.critics.init_q(key, p.obs_size, p.act_size),
@@ -59,6 +59,12 @@ def _time_update(policy, flows, args):
             return (out[0], out[1], out[2], n + 1), out[3]["q_loss"]
         return jax.lax.scan(body, (params, target, opt, jnp.zeros((), jnp.int32)), jax.random.split(key, args.updates))
 
+    # kernels of one update as compiled (fusions in the entry computation): on a latency-bound
+    # GPU their number, not their arithmetic, sets the time
+    one = jax.jit(lambda pa, t, o, k: p.update(pa, t, o, jnp.zeros((), jnp.int32),
+                                                replay_lib.sample(buf, k, cfg.batch_size), k))
+    hlo = one.lower(params, target, opt, key).compile().as_text()
+    fusions = hlo[hlo.index("ENTRY"):].count(" fusion(")
     t0 = time.perf_counter()
     jax.block_until_ready(many(params, target, opt, key))
     compile_s = time.perf_counter() - t0
@@ -69,7 +75,8 @@ def _time_update(policy, flows, args):
         jax.block_until_ready(many(params, target, opt, jax.random.PRNGKey(r)))
         times.append((time.perf_counter() - t0) / args.updates)
     n_policy = sum(x.size for x in jax.tree_util.tree_leaves(params["policy"]))
-    return {"policy": policy, "flows": flows, "us_per_update": 1e6 * statistics.median(times),
+    return {"policy": policy, "flows": flows, "optimizer_layout": layout, "fusions_per_update": fusions,
+            "us_per_update": 1e6 * statistics.median(times),
             "us_per_update_min": 1e6 * min(times), "compile_s": compile_s, "policy_params": n_policy}
 
 
@@ -84,14 +91,28 @@ def run(argv):
     ap.add_argument("--batch", type=int, default=256)
     ap.add_argument("--updates", type=int, default=200)
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--optimizer-layouts", default="per_leaf",
+                    help="per_leaf, flat: the first gives the main pair; each other one adds a pair")
     args = ap.parse_args(argv)
-    # Interleave the two measurements so drift on a shared machine hits both alike.
-    g, nf = [], []
+    from nfsac_jax.config import validate
+
+    layouts = args.optimizer_layouts.split(",")
+    for layout in layouts:  # bad values fail before any compilation
+        validate(resolve(None, env="four_goals", optimizer_layout=layout))
+    # Interleave every measurement so drift on a shared machine hits all alike; best of two kept.
+    runs = {}
     for _ in range(2):
-        g.append(_time_update("gaussian", 0, args))
-        nf.append(_time_update("radial", args.flows, args))
-    gauss = min(g, key=lambda r: r["us_per_update"])
-    radial = min(nf, key=lambda r: r["us_per_update"])
+        for layout in layouts:
+            for policy, flows in (("gaussian", 0), ("radial", args.flows)):
+                runs.setdefault((policy, layout), []).append(_time_update(policy, flows, args, layout))
+    best = {k: min(v, key=lambda r: r["us_per_update"]) for k, v in runs.items()}
+    gauss, radial = best[("gaussian", layouts[0])], best[("radial", layouts[0])]
+    others = {}
+    for layout in layouts[1:]:
+        og, on = best[("gaussian", layout)], best[("radial", layout)]
+        others[layout] = {"gaussian": og, "sac_nf": on, "ratio_nf_to_gaussian": on["us_per_update"] / og["us_per_update"],
+                          f"gaussian_time_over_{layouts[0]}": og["us_per_update"] / gauss["us_per_update"],
+                          f"sac_nf_time_over_{layouts[0]}": on["us_per_update"] / radial["us_per_update"]}
     return {
         "benchmark": "update",
         "date": datetime.date.today().isoformat(),
@@ -101,4 +122,5 @@ def run(argv):
         "gaussian": gauss,
         "sac_nf": radial,
         "ratio_nf_to_gaussian": radial["us_per_update"] / gauss["us_per_update"],
+        "other_layouts": others,
     }
