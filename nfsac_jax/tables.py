@@ -53,14 +53,18 @@ def _summary_of(folder: str) -> dict:
             return dict(json.load(f), finished=True)
     from nfsac_jax.runner import summarize
 
+    rows, evaluated = [], 0
     with open(os.path.join(folder, "metrics.csv"), newline="") as f:
-        rows = [{"seed": int(r["seed"]), "env_steps": int(r["env_steps"]),
-                 "eval_return": float(r["eval_return"]) if r.get("eval_return") else ""}
-                for r in csv.DictReader(f)]
-        f.seek(0)
-        # the step of the last evaluated policy (eval_mode overlap reports evaluations late)
-        evaluated = max((int(r.get("eval_env_steps") or r["env_steps"]) for r in csv.DictReader(f)
-                         if r.get("eval_return")), default=0)
+        for r in csv.DictReader(f):
+            try:
+                row = {"seed": int(r["seed"]), "env_steps": int(r["env_steps"]),
+                       "eval_return": float(r["eval_return"]) if r.get("eval_return") else ""}
+                if row["eval_return"] != "":
+                    # the step of the last evaluated policy (eval_mode overlap reports evaluations late)
+                    evaluated = max(evaluated, int(r.get("eval_env_steps") or r["env_steps"]))
+            except (TypeError, ValueError):  # a line cut short by a killed process: skip it
+                continue
+            rows.append(row)
     seeds = max((r["seed"] for r in rows), default=-1) + 1
     with open(os.path.join(folder, "config.json")) as f:
         params = json.load(f).get("policy_params")

@@ -62,6 +62,7 @@ def test_unfinished_run_is_read_from_metrics_and_marked(tmp_path):
     os.remove(os.path.join(d, "summary.json"))
     with open(os.path.join(d, "metrics.csv"), "a") as f:
         f.write("0,92160,,\n1,92160,,\n")  # eval_mode overlap: segments with no finished evaluation
+        f.write("1,")  # ... and a line cut short when the process was killed
     md, _, records = build("mujoco", [root], "fast")
     row = [line for line in md.splitlines() if line.startswith("| walker2d")][0]
     assert row == "| walker2d | - | 900 +- 100 (unfinished: 92k steps, evaluated to 82k) | - | - |"
