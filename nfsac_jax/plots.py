@@ -79,8 +79,13 @@ def read_metrics(run_dir: str) -> dict[int, list[dict]]:
     by_seed = defaultdict(list)
     with open(os.path.join(run_dir, "metrics.csv")) as f:
         for row in csv.DictReader(f):
-            # empty cells (e.g. kl_to_gaussian where it was not computed) read as NaN
-            by_seed[int(row["seed"])].append({k: float(v) if v != "" else float("nan") for k, v in row.items()})
+            try:
+                # empty cells (e.g. kl_to_gaussian where it was not computed) read as NaN
+                values = {k: float(v) if v != "" else float("nan") for k, v in row.items()}
+                seed = int(row["seed"])
+            except (TypeError, ValueError):  # a line cut short by a killed process: skip it
+                continue
+            by_seed[seed].append(values)
     return by_seed
 
 

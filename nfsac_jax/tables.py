@@ -8,6 +8,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import math
 import os
 
 # table -> (module of experiments with the rows, columns (agent, header), parameter-ratio pair)
@@ -22,59 +23,46 @@ TABLES = {
 
 def find_runs(roots) -> dict[str, str]:
     """preset name -> run folder (the most recently finished one if several). A preset with no
-    finished folder (summary.json) maps to its unfinished one (metrics.csv only: a run stopped or
-    still going), read by `_summary_of`; finished folders always win."""
+    finished folder (summary.json) maps to its newest unfinished one (metrics.csv only: a run
+    stopped or still going), read by `_summary_of`; finished folders always win."""
     found, unfinished = {}, {}
     for root in roots:
         for folder, _, files in os.walk(root):
-            if "config.json" not in files:
-                continue
-            finished = "summary.json" in files
-            if not finished and "metrics.csv" not in files:
+            stamp = "summary.json" if "summary.json" in files else "metrics.csv"
+            if "config.json" not in files or stamp not in files:
                 continue
             with open(os.path.join(folder, "config.json")) as f:
                 preset = json.load(f).get("preset")
-            if not preset:
-                continue
-            pool = found if finished else unfinished
-            stamp = os.path.join(folder, "summary.json" if finished else "metrics.csv")
-            if preset not in pool or os.path.getmtime(stamp) > os.path.getmtime(
-                    os.path.join(pool[preset], "summary.json" if finished else "metrics.csv")):
+            pool = found if stamp == "summary.json" else unfinished
+            mtime = lambda d: os.path.getmtime(os.path.join(d, stamp))  # noqa: E731
+            if preset and (preset not in pool or mtime(folder) > mtime(pool[preset])):
                 pool[preset] = folder
     return {**unfinished, **found}
 
 
 def _summary_of(folder: str) -> dict:
     """summary.json of a finished run; for an unfinished one, the same figures from its
-    metrics.csv (best evaluation per seed, mean and std over seeds) with "finished": False."""
+    metrics.csv (runner.summarize over the evaluations so far), with "finished": False and the
+    step of the last evaluated policy (0: none yet)."""
     path = os.path.join(folder, "summary.json")
     if os.path.exists(path):
         with open(path) as f:
             return dict(json.load(f), finished=True)
+    from nfsac_jax.plots import read_metrics
     from nfsac_jax.runner import summarize
 
-    rows, evaluated = [], 0
-    with open(os.path.join(folder, "metrics.csv"), newline="") as f:
-        for r in csv.DictReader(f):
-            try:
-                row = {"seed": int(r["seed"]), "env_steps": int(r["env_steps"]),
-                       "eval_return": float(r["eval_return"]) if r.get("eval_return") else ""}
-                if row["eval_return"] != "":
-                    # the step of the last evaluated policy (eval_mode overlap reports evaluations late)
-                    evaluated = max(evaluated, int(r.get("eval_env_steps") or r["env_steps"]))
-            except (TypeError, ValueError):  # a line cut short by a killed process: skip it
-                continue
-            rows.append(row)
-    seeds = max((r["seed"] for r in rows), default=-1) + 1
     with open(os.path.join(folder, "config.json")) as f:
-        params = json.load(f).get("policy_params")
-    if not evaluated:  # no finished evaluation yet: no figures to summarise
-        nan = float("nan")
-        return {"max_eval_return_mean": nan, "max_eval_return_std": nan, "policy_params": params,
-                "env_steps": max((r["env_steps"] for r in rows), default=0), "finished": False,
-                "evaluated_steps": 0}
-    return dict(summarize(rows, seeds, wall_s=float("nan")), policy_params=params, finished=False,
-                evaluated_steps=evaluated)
+        config = json.load(f)
+    rows, evaluated = [], 0
+    for seed, seed_rows in read_metrics(folder).items():
+        for r in seed_rows:
+            scored = math.isfinite(r["eval_return"])
+            if scored:  # eval_mode overlap reports an evaluation after its policy's step
+                evaluated = max(evaluated, int(r.get("eval_env_steps", r["env_steps"])))
+            rows.append({"seed": seed, "env_steps": int(r["env_steps"]),
+                         "eval_return": r["eval_return"] if scored else ""})
+    return dict(summarize(rows, int(config["seeds"]), wall_s=float("nan")),
+                policy_params=config.get("policy_params"), finished=False, evaluated_steps=evaluated)
 
 
 def _rows_of(table):
