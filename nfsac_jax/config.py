@@ -88,7 +88,7 @@ class Config:
     keep: int = 2                        # checkpoints kept
     matmul_precision: str = "highest"    # TF32 can hurt RL stability: highest by default
     # per_leaf: Adam leaf by leaf. flat: each group's Adam on one vector of its leaves (optax.flatten):
-    # the same updates in fewer compiled kernels, for the latency-bound GPU update; on the 2-core CPU
+    # the same updates (up to float rounding) in fewer compiled kernels, for the latency-bound GPU update; on the 2-core CPU
     # no faster (docs/BENCHMARKS.md) and not measured on a GPU yet, so not the default.
     optimizer_layout: str = "per_leaf"
     out: Optional[str] = None

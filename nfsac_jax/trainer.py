@@ -11,7 +11,7 @@ deterministic episodes, all compiled. `train(key)` scans over all segments. The 
 """
 from __future__ import annotations
 
-from typing import Any, Optional
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -75,18 +75,17 @@ def _labels(params):
     return out
 
 
-def make_optimizer(cfg: Config, flat: Optional[bool] = None) -> optax.GradientTransformation:
+def make_optimizer(cfg: Config) -> optax.GradientTransformation:
     """One multi_transform: V, Q, base policy theta, flows phi and alpha each with its own rate.
 
-    flat (default: cfg.optimizer_layout == "flat"): each group's Adam runs on one vector of all its
-    leaves (optax.flatten) rather than leaf by leaf: the same elementwise arithmetic, so the same
-    updates (tests/test_optimizer.py), in fewer compiled kernels (XLA CPU, one hopper-sized update:
-    151 -> 132 fusions for Gaussian SAC, 483 -> 407 with 5 radial flows, whose three small leaves
-    per layer each get their own Adam kernels; `nfsac bench update --optimizer-layouts per_leaf,flat`). Why it may matter: on a GPU the update is
-    latency-bound (docs/BENCHMARKS.md); the GPU effect is not measured yet."""
-    if flat is None:
-        flat = cfg.optimizer_layout == "flat"
-    wrap = optax.flatten if flat else (lambda tx: tx)
+    cfg.optimizer_layout "flat": each group's Adam runs on one vector of all its leaves
+    (optax.flatten) rather than leaf by leaf: the same elementwise arithmetic, so the same updates
+    up to float rounding (equal after one update, ulp-level apart after a few;
+    tests/test_optimizer.py), in fewer compiled kernels (XLA CPU, one hopper-sized update: 151 ->
+    132 fusions for Gaussian SAC, 483 -> 407 with 5 radial flows, whose three small leaves per layer
+    each get their own Adam kernels; `nfsac bench update --optimizer-layouts per_leaf,flat`). Why it
+    may matter: on a GPU the update is latency-bound (docs/BENCHMARKS.md); not measured there yet."""
+    wrap = optax.flatten if cfg.optimizer_layout == "flat" else (lambda tx: tx)
     phi = optax.adam(cfg.lr_of("phi"))
     if cfg.flow_weight_decay > 0:
         phi = optax.chain(optax.add_decayed_weights(cfg.flow_weight_decay), phi)

@@ -1,4 +1,6 @@
 """The optimizer: each group's Adam on one flat vector gives the same updates as leaf by leaf."""
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -44,7 +46,8 @@ def test_flat_adam_equals_per_leaf_adam(overrides):
             state = out[:3]
         return state
 
-    flat, per_leaf = run(make_optimizer(cfg, flat=True)), run(make_optimizer(cfg, flat=False))
+    flat = run(make_optimizer(dataclasses.replace(cfg, optimizer_layout="flat")))
+    per_leaf = run(make_optimizer(dataclasses.replace(cfg, optimizer_layout="per_leaf")))
     moved = jax.tree_util.tree_map(lambda a, b: float(jnp.max(jnp.abs(a - b))), flat[0], params)
     assert max(jax.tree_util.tree_leaves(moved)) > 1e-4  # the updates did change the parameters
     for a, b in zip(jax.tree_util.tree_leaves(flat[:2]), jax.tree_util.tree_leaves(per_leaf[:2])):

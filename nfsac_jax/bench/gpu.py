@@ -178,14 +178,14 @@ def _ratios(res):
     ratios = {}
     first = res["settings"]["eval_modes"].split(",")[0]
     layout = res["settings"]["optimizer_layouts"].split(",")[0]
-    main_rows = [r for r in res["ours"] if r.get("optimizer_layout", layout) == layout]
+    main_rows = [r for r in res["ours"] if r["optimizer_layout"] == layout]
     by = {(r["policy"], r["seeds"]): r for r in main_rows if r["eval_mode"] == first}
     for r in main_rows:
         if r["eval_mode"] != first and ("gaussian", 1) in by:
             ratios[f"eval_{first}_over_{r['eval_mode']}_1seed"] = by[("gaussian", 1)]["env_steps_per_s"] / r["env_steps_per_s"]
     other = {}
     for r in res["ours"]:
-        if r.get("optimizer_layout", layout) != layout and r["seeds"] == 1:
+        if r["optimizer_layout"] != layout and r["seeds"] == 1:
             other[(r["optimizer_layout"], r["policy"])] = r
     for (lay, pol), r in other.items():
         name = "sac" if pol == "gaussian" else "nf"
@@ -234,7 +234,7 @@ def _markdown(res):
     for r in res["ours"]:
         name = "ours SAC" if r["policy"] == "gaussian" else f"ours SAC-NF ({r['flows']} {r['policy']})"
         name += f", eval {r['eval_mode']}"
-        if r.get("optimizer_layout", "per_leaf") != "per_leaf":
+        if r["optimizer_layout"] != "per_leaf":
             name += f", {r['optimizer_layout']} Adam"
         lines.append(f"| {name} | {r['seeds']} | {r['env_steps_per_s']:.0f} | {r['updates_per_s']:.0f} | "
                      f"{r['s_per_agent_per_1M']:.1f} | {r['compile_s']:.1f} |")
