@@ -3,14 +3,16 @@ side by side, and the target table, written after every row."""
 import json
 import os
 
-from nfsac_jax.bench.gpu import run
+import pytest
+
+from nfsac_jax.bench.gpu import _markdown, _ratios, _targets, run
 
 
 def test_bench_gpu_rows_ratios_and_targets(tmp_path):
     out = str(tmp_path / "bench")
     res = run(["--env", "four_goals", "--num-envs", "4", "--iters", "3", "--batch", "32", "--updates", "2",
                "--buffer", "2048", "--seeds", "1,2", "--nf-seeds", "1", "--flows", "2", "--env-counts", "4",
-               "--eval-episodes", "2", "--optimizer-layouts", "per_leaf,flat", "--out", out])
+               "--eval-episodes", "2", "--optimizer-layouts", "per_leaf,flat", "--rejax-seeds", "", "--out", out])
     rows = [(r["policy"], r["seeds"], r["eval_mode"]) for r in res["ours"]]
     # SAC and SAC-NF paired at 1 seed, then SAC at 2, then the second evaluation mode's 1-seed row,
     # then the 1-seed pair with the second Adam layout
@@ -41,3 +43,45 @@ def test_bench_gpu_bad_layout_fails_before_compiling(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "optimizer_layout" in err[0] and "per_leaf, flat" in err[0]
     assert not (tmp_path / "b").exists()
+
+
+def test_bench_gpu_bad_seed_list_fails_before_compiling(tmp_path, capsys):
+    from nfsac_jax.bench import main
+
+    assert main(["gpu", "--env", "four_goals", "--rejax-seeds", "1,x", "--env-counts", "",
+                 "--out", str(tmp_path / "b")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--rejax-seeds" in err[0] and "positive integers" in err[0]
+    assert not (tmp_path / "b").exists()
+
+
+def test_rejax_ratio_pairs_equal_seed_counts():
+    row = lambda pol, s, rate: {"policy": pol, "seeds": s, "eval_mode": "overlap", "optimizer_layout": "per_leaf",
+                                "env_steps_per_s": rate, "updates_per_s": 1.0, "s_per_agent_per_1M": 1.0,
+                                "compile_s": 1.0, "flows": 0, "segment_s": 1.0}
+    res = {"settings": {"eval_modes": "overlap", "optimizer_layouts": "per_leaf", "iters": 80},
+           "ours": [row("gaussian", 1, 300.0), row("gaussian", 64, 6400.0)],
+           "rejax": [{"seeds": 1, "env_steps_per_s": 100.0, "updates_per_s": 1.0, "s_per_agent_per_1M": 1.0,
+                      "compile_s": 2.0}, {"seeds": 64, "env_steps_per_s": 8000.0, "updates_per_s": 1.0,
+                                          "s_per_agent_per_1M": 1.0, "compile_s": 2.0}],
+           "device": "cpu", "date": "today", "jax": "x"}
+    res["ratios"] = _ratios(res)
+    assert res["ratios"]["ours_sac_over_rejax_1seeds"] == pytest.approx(3.0)
+    assert res["ratios"]["ours_sac_over_rejax_64seeds"] == pytest.approx(0.8)
+    met = {name: value >= bound for name, value, bound, at_least in _targets(res) if "rejax" in name}
+    assert met == {"ours SAC / rejax SAC env steps/s, 1 seeds": True, "ours SAC / rejax SAC env steps/s, 64 seeds": False}
+    md = _markdown(res)
+    assert "| rejax SAC, no evaluation | 64 | 8000 |" in md and "| 0.80 | NO |" in md
+
+
+def test_rejax_rows_time_rejax_itself(tmp_path):
+    # rejax's real SAC on a gymnax task (the GPU bench gives it brax/hopper on MJX; the same code path
+    # after rejax's own env adapter, which takes minutes to compile on this CPU)
+    pytest.importorskip("rejax", reason="rejax is the optional [bench] extra (make install has it)")
+    res = run(["--env", "four_goals", "--rejax-env", "Pendulum-v1", "--num-envs", "2", "--iters", "2",
+               "--batch", "16", "--updates", "1", "--buffer", "256", "--seeds", "", "--nf-seeds", "",
+               "--rejax-seeds", "2", "--env-counts", "", "--skip-parts", "--out", str(tmp_path / "b")])
+    assert "rejax_error" not in res, res.get("rejax_error")
+    (r,) = res["rejax"]
+    assert r["seeds"] == 2 and r["env_steps_per_s"] > 0 and r["compile_s"] > 0
+    assert r["updates_per_s"] == pytest.approx(r["env_steps_per_s"] / 2)  # 1 update per 2 env steps

@@ -1,4 +1,4 @@
-"""`nfsac bench gpu`: our SAC and SAC-NF against Brax's SAC trainer, one process, one GPU.
+"""`nfsac bench gpu`: our SAC and SAC-NF against Brax's and rejax's SAC, one process, one GPU.
 
 Equal settings for every trainer (defaults: MJX hopper, 128 envs, batch 512, 64 updates per
 iteration, 256x256 networks). Figures: environment steps/s, gradient updates/s, seconds per agent
@@ -173,6 +173,41 @@ def brax_sac(env_name, args):
             "total_s": total, "steps": s2, "updates_per_s": (s2 - s1) / args.num_envs * args.updates / (t2 - t1)}
 
 
+def rejax_sac(env_id, args, seeds, segments=2):
+    """rejax's SAC (whole run jitted, seeds vmapped) at the same settings, `seeds` vmapped seeds.
+
+    Timed like our rows: one segment is `--iters` iterations of num_envs steps and --updates
+    updates; rejax's own evaluation (128 episodes run after the segment, not overlapped) is
+    replaced by none, so its rows count training only while ours include our evaluation.
+    """
+    from rejax import SAC
+
+    steps = args.num_envs * args.iters
+    env_params = {"backend": "mjx"} if env_id.startswith("brax/") else {}
+    algo = SAC.create(env=env_id, env_params=env_params, num_envs=args.num_envs,
+                      num_epochs=args.updates, batch_size=args.batch, buffer_size=args.buffer,
+                      fill_buffer=args.batch, total_timesteps=steps, eval_freq=steps,
+                      skip_initial_evaluation=True, hidden_layer_sizes=(256, 256), learning_rate=3e-4,
+                      gamma=0.99)
+    algo = algo.replace(eval_callback=lambda algo, ts, rng: jnp.zeros(()))
+    keys = jax.random.split(jax.random.PRNGKey(0), seeds)
+    state = jax.jit(jax.vmap(algo.init_state))(keys)
+    seg = jax.jit(jax.vmap(lambda ts: algo.train(train_state=ts)[0]), donate_argnums=0)
+    t0 = time.perf_counter()
+    state = jax.block_until_ready(seg(state))
+    compile_s = time.perf_counter() - t0
+    state = jax.block_until_ready(seg(state))  # untimed: the output state may retrace once
+    t0 = time.perf_counter()
+    for _ in range(segments):
+        state = seg(state)
+    jax.block_until_ready(state)
+    wall = (time.perf_counter() - t0) / segments
+    del state
+    return {"seeds": seeds, "segment_s": wall, "env_steps_per_s": steps * seeds / wall,
+            "updates_per_s": args.iters * args.updates * seeds / wall,
+            "s_per_agent_per_1M": wall / steps * 1e6, "compile_s": compile_s, "peak_gib_so_far": _peak_gib()}
+
+
 def _ratios(res):
     """Every target ratio whose two rows exist so far (all measured in this process)."""
     ratios = {}
@@ -194,6 +229,9 @@ def _ratios(res):
         if name == "nf" and (lay, "gaussian") in other:
             ratios[f"nf_time_over_sac_1seeds_{lay}"] = other[(lay, "gaussian")]["env_steps_per_s"] / r["env_steps_per_s"]
     g1 = by.get(("gaussian", 1))
+    for r in res.get("rejax", []):
+        if ("gaussian", r["seeds"]) in by:
+            ratios[f"ours_sac_over_rejax_{r['seeds']}seeds"] = by[("gaussian", r["seeds"])]["env_steps_per_s"] / r["env_steps_per_s"]
     if g1 and res.get("brax"):
         ratios["ours_sac_1seed_vs_brax"] = g1["env_steps_per_s"] / res["brax"]["env_steps_per_s"]
     for s in (1, 64):
@@ -212,6 +250,8 @@ def _targets(res):
     r, out = res["ratios"], []
     if "ours_sac_1seed_vs_brax" in r:
         out.append(("ours SAC / Brax SAC env steps/s, 1 seed", r["ours_sac_1seed_vs_brax"], 2.0, True))
+    for k in sorted((k for k in r if k.startswith("ours_sac_over_rejax_")), key=lambda k: int(k[20:-5])):
+        out.append((f"ours SAC / rejax SAC env steps/s, {k[20:-5]} seeds", r[k], 1.2, True))
     for s in (1, 64):
         if f"nf_time_over_sac_{s}seeds" in r:
             out.append((f"SAC-NF time / SAC time, {s} seeds", r[f"nf_time_over_sac_{s}seeds"], 1.15, False))
@@ -242,6 +282,11 @@ def _markdown(res):
         b = res["brax"]
         lines.append(f"| Brax SAC | 1 | {b['env_steps_per_s']:.0f} | {b['updates_per_s']:.0f} | "
                      f"{1e6 / b['env_steps_per_s']:.1f} | {b['first_result_s']:.1f} (to first result) |")
+    for r in res.get("rejax", []):
+        lines.append(f"| rejax SAC, no evaluation | {r['seeds']} | {r['env_steps_per_s']:.0f} | {r['updates_per_s']:.0f} | "
+                     f"{r['s_per_agent_per_1M']:.1f} | {r['compile_s']:.1f} |")
+    if res.get("rejax_error"):
+        lines.append(f"| rejax SAC | - | {res['rejax_error']} | | | |")
     lines += ["", "ratios: " + ", ".join(f"{k} {v:.2f}" for k, v in res["ratios"].items())]
     lines += ["", "| target (issue 7) | measured | met |", "|---|---|---|"]
     for name, value, bound, at_least in _targets(res):
@@ -255,6 +300,19 @@ def _markdown(res):
     if res.get("parts"):
         lines += ["", "one iteration, one seed, parts alone (ms): " + ", ".join(f"{k} {v:.2f}" for k, v in res["parts"].items())]
     return "\n".join(lines) + "\n"
+
+
+def _counts(field, text):
+    """A comma list of positive seed counts ('' is none), or ConfigError naming the field."""
+    from nfsac_jax.config import ConfigError
+
+    try:
+        out = [int(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        out = [0]
+    if any(n < 1 for n in out):
+        raise ConfigError(field, f"{text!r} is not a comma list of positive integers (e.g. 1,64)")
+    return out
 
 
 def run(argv):
@@ -280,6 +338,9 @@ def run(argv):
     ap.add_argument("--optimizer-layouts", default="per_leaf",
                     help="Adam layouts (per_leaf, flat): every row uses the first; each other one adds a "
                          "1-seed SAC and SAC-NF pair")
+    ap.add_argument("--rejax-seeds", default="1,64",
+                    help="seed counts for rejax's SAC, each right after our pair at that count ('' skips; needs .[bench])")
+    ap.add_argument("--rejax-env", default="", help="rejax's name of the task (default: brax/<--env>, MJX backend)")
     ap.add_argument("--skip-parts", action="store_true")
     ap.add_argument("--out", default="runs/bench")
     args = ap.parse_args(argv)
@@ -292,6 +353,8 @@ def run(argv):
                    eval_episodes=args.eval_episodes, alpha=0.05, matmul_precision=args.precision,
                    eval_mode=args.eval_modes.split(",")[0],
                    optimizer_layout=args.optimizer_layouts.split(",")[0])
+    gauss, flows = _counts("--seeds", args.seeds), _counts("--nf-seeds", args.nf_seeds)
+    peer = _counts("--rejax-seeds", args.rejax_seeds)
     for mode in args.eval_modes.split(","):  # bad values fail here, before any compilation
         validate(dataclasses.replace(base, eval_mode=mode))
     for layout in args.optimizer_layouts.split(","):
@@ -321,15 +384,25 @@ def run(argv):
             res["brax_error"] = f"{type(err).__name__}: {err}"[:500]
         save()
     nf = dataclasses.replace(base, policy="radial", flows=args.flows)
-    gauss = [int(x) for x in args.seeds.split(",") if x]
-    flows = [int(x) for x in args.nf_seeds.split(",") if x]
     # Paired (SAC, SAC-NF) at each seed count, the counts in the order given, so a time limit
     # cuts whole pairs and every ratio that exists was measured side by side.
-    for s in dict.fromkeys(gauss + flows):
+    if peer:
+        try:
+            import rejax  # noqa: F401  (optional: the [bench] extra)
+        except ImportError as err:
+            res["rejax_error"] = f"not installed ({err}); pip install -e .[bench]"
+            peer = []
+    for s in dict.fromkeys(gauss + flows + peer):
         for cfg, wanted in ((base, gauss), (nf, flows)):
             if s in wanted:
                 res["ours"].append(ours(cfg, s))
                 save()
+        if s in peer:
+            try:
+                res.setdefault("rejax", []).append(rejax_sac(args.rejax_env or f"brax/{args.env}", args, s))
+            except Exception as err:  # the peer's API drift must not lose our figures
+                res["rejax_error"] = f"{type(err).__name__}: {err}"[:500]
+            save()
     for mode in args.eval_modes.split(",")[1:]:  # the same 1-seed SAC, another evaluation mode
         res["ours"].append(ours(dataclasses.replace(base, eval_mode=mode), 1))
         save()
