@@ -14,7 +14,7 @@ TRAIN    := $(BIN)/nfsac train --quiet
         mujoco mujoco-core _preset sparse pybullet ablation table-mujoco table-sparse table-pybullet table-ablation tables curves
 
 help:
-	@echo "make install       create .venv and install nfsac-jax with [dev] (pinned, requirements.lock)"
+	@echo "make install       create .venv and install nfsac-jax with [dev,bench] (pinned, requirements.lock)"
 	@echo "make test          install if needed, then run the test suite"
 	@echo "make demo          SAC-NF and SAC on four_goals, 5 vmapped seeds, trajectories figure"
 	@echo "make toy           both toy experiments (four_goals, pitfall) and their figures"
@@ -29,7 +29,7 @@ help:
 	@echo "make ablation TASK=hopper                  SAC-NF conditional vs average base (runs/ablation/)"
 	@echo "make table-mujoco (table-sparse, table-pybullet, table-ablation, tables)  tables from runs/"
 	@echo "make curves        learning curves (mean over seeds, Savitzky-Golay window 7) of every task in runs/"
-	@echo "make bench-gpu     nfsac bench gpu: ours vs Brax SAC on MJX hopper (needs a GPU)"
+	@echo "make bench-gpu     nfsac bench gpu: ours vs Brax SAC and rejax SAC on MJX hopper (needs a GPU)"
 	@echo "make clean         remove .venv and caches (runs/ is kept)"
 
 $(STAMP): pyproject.toml requirements.lock
