@@ -339,7 +339,7 @@ def run(argv):
                     help="Adam layouts (per_leaf, flat): every row uses the first; each other one adds a "
                          "1-seed SAC and SAC-NF pair")
     ap.add_argument("--rejax-seeds", default="1,64",
-                    help="seed counts for rejax's SAC, each right after our pair at that count ('' skips; needs .[bench])")
+                    help="seed counts for rejax's SAC, each right after our SAC row at that count ('' skips; needs .[bench])")
     ap.add_argument("--rejax-env", default="", help="rejax's name of the task (default: brax/<--env>, MJX backend)")
     ap.add_argument("--skip-parts", action="store_true")
     ap.add_argument("--out", default="runs/bench")
@@ -384,24 +384,26 @@ def run(argv):
             res["brax_error"] = f"{type(err).__name__}: {err}"[:500]
         save()
     nf = dataclasses.replace(base, policy="radial", flows=args.flows)
-    # Paired (SAC, SAC-NF) at each seed count, the counts in the order given, so a time limit
-    # cuts whole pairs and every ratio that exists was measured side by side.
+    # Grouped by seed count, the counts in the order given, so a time limit cuts the counts
+    # given last, and every ratio that exists was measured side by side in this process.
     if peer:
         try:
             import rejax  # noqa: F401  (optional: the [bench] extra)
         except ImportError as err:
             res["rejax_error"] = f"not installed ({err}); pip install -e .[bench]"
             peer = []
-    for s in dict.fromkeys(gauss + flows + peer):
-        for cfg, wanted in ((base, gauss), (nf, flows)):
-            if s in wanted:
-                res["ours"].append(ours(cfg, s))
-                save()
+    for s in dict.fromkeys(gauss + flows + peer):  # at each count: our SAC, rejax's SAC, our SAC-NF
+        if s in gauss:
+            res["ours"].append(ours(base, s))
+            save()
         if s in peer:
             try:
                 res.setdefault("rejax", []).append(rejax_sac(args.rejax_env or f"brax/{args.env}", args, s))
             except Exception as err:  # the peer's API drift must not lose our figures
                 res["rejax_error"] = f"{type(err).__name__}: {err}"[:500]
+            save()
+        if s in flows:
+            res["ours"].append(ours(nf, s))
             save()
     for mode in args.eval_modes.split(",")[1:]:  # the same 1-seed SAC, another evaluation mode
         res["ours"].append(ours(dataclasses.replace(base, eval_mode=mode), 1))
