@@ -35,23 +35,16 @@ def test_bench_gpu_rows_ratios_and_targets(tmp_path):
     assert "| SAC-NF time / SAC time, 1 seeds <= 1.15 |" in md and "| compile s (slowest trainer row) <= 60 |" in md
 
 
-def test_bench_gpu_bad_layout_fails_before_compiling(tmp_path, capsys):
+@pytest.mark.parametrize("flag, value, words", [
+    ("--optimizer-layouts", "per_leaf,diagonal", ("optimizer_layout", "per_leaf, flat")),
+    ("--rejax-seeds", "1,x", ("--rejax-seeds", "positive integers")),
+])
+def test_bench_gpu_bad_setting_fails_before_compiling(tmp_path, capsys, flag, value, words):
     from nfsac_jax.bench import main
 
-    assert main(["gpu", "--env", "four_goals", "--optimizer-layouts", "per_leaf,diagonal", "--env-counts", "",
-                 "--out", str(tmp_path / "b")]) == 2
+    assert main(["gpu", "--env", "four_goals", flag, value, "--env-counts", "", "--out", str(tmp_path / "b")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "optimizer_layout" in err[0] and "per_leaf, flat" in err[0]
-    assert not (tmp_path / "b").exists()
-
-
-def test_bench_gpu_bad_seed_list_fails_before_compiling(tmp_path, capsys):
-    from nfsac_jax.bench import main
-
-    assert main(["gpu", "--env", "four_goals", "--rejax-seeds", "1,x", "--env-counts", "",
-                 "--out", str(tmp_path / "b")]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "--rejax-seeds" in err[0] and "positive integers" in err[0]
+    assert len(err) == 1 and all(w in err[0] for w in words)
     assert not (tmp_path / "b").exists()
 
 

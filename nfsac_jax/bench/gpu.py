@@ -63,6 +63,22 @@ def env_rates(env_name, counts, steps=100):
     return out
 
 
+def _time_segments(seg, state, segments):
+    """(compile s, mean wall s per segment, last metrics) of `seg: state -> (state, metrics)`.
+
+    The first call compiles; a second untimed call follows because the output state may retrace
+    once; then `segments` calls are timed, the state threaded (and donated) through each."""
+    t0 = time.perf_counter()
+    state, m = jax.block_until_ready(seg(state))
+    compile_s = time.perf_counter() - t0
+    state, m = jax.block_until_ready(seg(state))
+    t0 = time.perf_counter()
+    for _ in range(segments):
+        state, m = seg(state)
+    jax.block_until_ready((state, m))
+    return compile_s, (time.perf_counter() - t0) / segments, m
+
+
 def ours(base_cfg, seeds, segments=2):
     """Full training segments (acting, stepping, replay, updates, evaluation) for `seeds` vmapped seeds."""
     from nfsac_jax.trainer import Program, seed_keys
@@ -71,23 +87,11 @@ def ours(base_cfg, seeds, segments=2):
     p = Program(cfg)
     init = jax.jit(jax.vmap(p.init))
     seg = jax.jit(jax.vmap(p.segment, in_axes=(0, None)), donate_argnums=0)
-    state = init(seed_keys(cfg))
-    t0 = time.perf_counter()
     no = jnp.zeros((), bool)
-    state, m = seg(state, no)
-    jax.block_until_ready(m)
-    compile_s = time.perf_counter() - t0
-    state, m = seg(state, no)  # a second untimed call: the output state may retrace once
-    jax.block_until_ready(m)
-    t0 = time.perf_counter()
-    for _ in range(segments):
-        state, m = seg(state, no)
-    jax.block_until_ready(m)
-    wall = (time.perf_counter() - t0) / segments
+    compile_s, wall, m = _time_segments(lambda s: seg(s, no), init(seed_keys(cfg)), segments)
     steps = cfg.eval_every * seeds
     updates = cfg.iters_per_segment * cfg.updates_per_iter * seeds
     finite = bool(np.all(np.isfinite(np.asarray(m["q_loss"]))))
-    del state
     return {"seeds": seeds, "policy": cfg.policy, "flows": cfg.num_flows, "eval_mode": cfg.eval_mode,
             "optimizer_layout": cfg.optimizer_layout, "segment_s": wall,
             "env_steps_per_s": steps / wall, "updates_per_s": updates / wall,
@@ -191,18 +195,8 @@ def rejax_sac(env_id, args, seeds, segments=2):
                       gamma=0.99)
     algo = algo.replace(eval_callback=lambda algo, ts, rng: jnp.zeros(()))
     keys = jax.random.split(jax.random.PRNGKey(0), seeds)
-    state = jax.jit(jax.vmap(algo.init_state))(keys)
-    seg = jax.jit(jax.vmap(lambda ts: algo.train(train_state=ts)[0]), donate_argnums=0)
-    t0 = time.perf_counter()
-    state = jax.block_until_ready(seg(state))
-    compile_s = time.perf_counter() - t0
-    state = jax.block_until_ready(seg(state))  # untimed: the output state may retrace once
-    t0 = time.perf_counter()
-    for _ in range(segments):
-        state = seg(state)
-    jax.block_until_ready(state)
-    wall = (time.perf_counter() - t0) / segments
-    del state
+    seg = jax.jit(jax.vmap(lambda ts: (algo.train(train_state=ts)[0], ())), donate_argnums=0)
+    compile_s, wall, _ = _time_segments(seg, jax.jit(jax.vmap(algo.init_state))(keys), segments)
     return {"seeds": seeds, "segment_s": wall, "env_steps_per_s": steps * seeds / wall,
             "updates_per_s": args.iters * args.updates * seeds / wall,
             "s_per_agent_per_1M": wall / steps * 1e6, "compile_s": compile_s, "peak_gib_so_far": _peak_gib()}
@@ -250,8 +244,10 @@ def _targets(res):
     r, out = res["ratios"], []
     if "ours_sac_1seed_vs_brax" in r:
         out.append(("ours SAC / Brax SAC env steps/s, 1 seed", r["ours_sac_1seed_vs_brax"], 2.0, True))
-    for k in sorted((k for k in r if k.startswith("ours_sac_over_rejax_")), key=lambda k: int(k[20:-5])):
-        out.append((f"ours SAC / rejax SAC env steps/s, {k[20:-5]} seeds", r[k], 1.2, True))
+    for row in res.get("rejax", []):
+        if f"ours_sac_over_rejax_{row['seeds']}seeds" in r:
+            out.append((f"ours SAC / rejax SAC env steps/s, {row['seeds']} seeds",
+                        r[f"ours_sac_over_rejax_{row['seeds']}seeds"], 1.2, True))
     for s in (1, 64):
         if f"nf_time_over_sac_{s}seeds" in r:
             out.append((f"SAC-NF time / SAC time, {s} seeds", r[f"nf_time_over_sac_{s}seeds"], 1.15, False))
@@ -306,13 +302,10 @@ def _counts(field, text):
     """A comma list of positive seed counts ('' is none), or ConfigError naming the field."""
     from nfsac_jax.config import ConfigError
 
-    try:
-        out = [int(x) for x in text.split(",") if x.strip()]
-    except ValueError:
-        out = [0]
-    if any(n < 1 for n in out):
+    parts = [x.strip() for x in text.split(",") if x.strip()]
+    if not all(x.isdigit() and int(x) >= 1 for x in parts):
         raise ConfigError(field, f"{text!r} is not a comma list of positive integers (e.g. 1,64)")
-    return out
+    return [int(x) for x in parts]
 
 
 def run(argv):
