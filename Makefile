@@ -8,7 +8,11 @@ PYTEST_ARGS ?=
 TASK     ?= hopper
 PROTOCOL ?= fast
 RUNS     ?= runs
-TRAIN    := $(BIN)/nfsac train --quiet
+# JAX's persistent compilation cache for the training targets: a resumed or rerun preset loads its
+# compiled programs instead of compiling them again (a 4-segment toy run on the 2-core CPU: 17.9 s
+# wall cold, 8.1 s from the cache). `make bench-gpu` and the tests never use it (compile is measured).
+XLA_CACHE ?= $(RUNS)/.xla-cache
+TRAIN    := JAX_COMPILATION_CACHE_DIR=$(XLA_CACHE) JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=2 $(BIN)/nfsac train --quiet
 
 .PHONY: help install test demo toy figures bench bench-flows bench-update bench-gpu clean \
         mujoco mujoco-core _preset sparse pybullet ablation table-mujoco table-sparse table-pybullet table-ablation tables curves
@@ -122,8 +126,9 @@ tables: table-mujoco table-sparse table-pybullet table-ablation
 curves: $(STAMP)
 	$(BIN)/nfsac figure all $(RUNS)
 
-# every row of issue 7's table: ours at 1/8/64 seeds, SAC-NF at 1/64, Brax's trainer, both
-# evaluation modes and both Adam layouts (1 seed); an estimated ~15 min on an H100
+# every row of issue 7's table: ours at 1/8/64 seeds, SAC-NF at 1/64, Brax's trainer, rejax at 1/64,
+# both evaluation modes and both Adam layouts (1 seed), the parts at 1 and 64 seeds, the 64-seed
+# SAC row at TF32 (`--precision highest,default`); an estimated ~25 min on an H100
 BENCH_GPU_ARGS ?= --brax-steps 100000 --brax-evals 3 --eval-modes overlap,end --optimizer-layouts per_leaf,flat
 bench-gpu: $(STAMP)
 	$(BIN)/nfsac bench gpu --out $(RUNS)/bench $(BENCH_GPU_ARGS)

@@ -12,19 +12,34 @@ def test_bench_gpu_rows_ratios_and_targets(tmp_path):
     out = str(tmp_path / "bench")
     res = run(["--env", "four_goals", "--num-envs", "4", "--iters", "3", "--batch", "32", "--updates", "2",
                "--buffer", "2048", "--seeds", "1,2", "--nf-seeds", "1", "--flows", "2", "--env-counts", "4",
-               "--eval-episodes", "2", "--optimizer-layouts", "per_leaf,flat", "--rejax-seeds", "", "--out", out])
+               "--eval-episodes", "2", "--optimizer-layouts", "per_leaf,flat", "--rejax-seeds", "",
+               "--parts-seeds", "1,2", "--precision", "highest,default", "--out", out])
     rows = [(r["policy"], r["seeds"], r["eval_mode"]) for r in res["ours"]]
     # SAC and SAC-NF paired at 1 seed, then SAC at 2, then the second evaluation mode's 1-seed row,
-    # then the 1-seed pair with the second Adam layout
+    # then the 1-seed pair with the second Adam layout, then SAC at the most seeds, second precision
     assert rows == [("gaussian", 1, "overlap"), ("radial", 1, "overlap"), ("gaussian", 2, "overlap"),
-                    ("gaussian", 1, "end"), ("gaussian", 1, "overlap"), ("radial", 1, "overlap")]
-    assert [r["optimizer_layout"] for r in res["ours"]] == ["per_leaf"] * 4 + ["flat"] * 2
+                    ("gaussian", 1, "end"), ("gaussian", 1, "overlap"), ("radial", 1, "overlap"),
+                    ("gaussian", 2, "overlap")]
+    assert [r["optimizer_layout"] for r in res["ours"]] == ["per_leaf"] * 4 + ["flat"] * 2 + ["per_leaf"]
+    assert [r["precision"] for r in res["ours"]] == ["highest"] * 6 + ["default"]
+    assert res["ratios"]["default_over_highest_sac_2seeds"] == pytest.approx(
+        res["ours"][6]["env_steps_per_s"] / res["ours"][2]["env_steps_per_s"])
     for key in ("flat_over_per_leaf_sac_1seed", "flat_over_per_leaf_nf_1seed", "nf_time_over_sac_1seeds_flat"):
         assert res["ratios"][key] > 0
     assert all(r["finite"] and r["env_steps_per_s"] > 0 and r["compile_s"] > 0 for r in res["ours"])
     g1, nf1 = res["ours"][0], res["ours"][1]
     assert abs(res["ratios"]["nf_time_over_sac_1seeds"] - g1["env_steps_per_s"] / nf1["env_steps_per_s"]) < 1e-9
-    assert "eval_overlap_over_end_1seed" in res["ratios"] and "loop_overhead_vs_parts" in res["ratios"]
+    assert "eval_overlap_over_end_1seed" in res["ratios"]
+    # the parts at each seed count: their sum against that count's whole iteration, and the updates'
+    # FLOPs (XLA's count) growing with the seeds while the per-seed work stays the same
+    assert set(res["parts"]) == {"1", "2"}
+    for s in ("1", "2"):
+        part = res["parts"][s]
+        assert part["sum_ms"] == pytest.approx(part["env_step_ms"] + part["replay_ms"] + part["updates_ms"])
+        iter_ms = 1e3 * res["ours"][0 if s == "1" else 2]["segment_s"] / 3
+        assert res["ratios"][f"loop_overhead_vs_parts_{s}seeds"] == pytest.approx(iter_ms / part["sum_ms"] - 1)
+        assert part["updates_tflop_per_s"] == pytest.approx(part["updates_gflop_per_iter"] / part["updates_ms"])
+    assert res["parts"]["2"]["updates_gflop_per_iter"] == pytest.approx(2 * res["parts"]["1"]["updates_gflop_per_iter"], rel=0.05)
     assert "aggregate_64_over_1" not in res["ratios"]  # no 64-seed row: no such ratio
     with open(os.path.join(out, "gpu.json")) as f:
         assert json.load(f)["ratios"] == res["ratios"]
@@ -33,11 +48,15 @@ def test_bench_gpu_rows_ratios_and_targets(tmp_path):
     assert "| ours SAC-NF (2 radial), eval overlap | 1 |" in md
     assert "| ours SAC-NF (2 radial), eval overlap, flat Adam | 1 |" in md
     assert "| SAC-NF time / SAC time, 1 seeds <= 1.15 |" in md and "| compile s (slowest trainer row) <= 60 |" in md
+    assert "| ours SAC, eval overlap, precision default | 2 |" in md
+    assert "| loop overhead beyond its parts, 2 seeds <= 0.2 |" in md and "one iteration, 2 seeds, parts alone" in md
 
 
 @pytest.mark.parametrize("flag, value, words", [
     ("--optimizer-layouts", "per_leaf,diagonal", ("optimizer_layout", "per_leaf, flat")),
     ("--rejax-seeds", "1,x", ("--rejax-seeds", "positive integers")),
+    ("--precision", "highest,tf32", ("matmul_precision", "default, high, highest")),
+    ("--parts-seeds", "0", ("--parts-seeds", "positive integers")),
 ])
 def test_bench_gpu_bad_setting_fails_before_compiling(tmp_path, capsys, flag, value, words):
     from nfsac_jax.bench import main

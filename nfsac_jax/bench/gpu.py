@@ -3,7 +3,9 @@
 Equal settings for every trainer (defaults: MJX hopper, 128 envs, batch 512, 64 updates per
 iteration, 256x256 networks). Figures: environment steps/s, gradient updates/s, seconds per agent
 for 1M environment steps, compile time, peak GPU memory; and each part alone (environment step,
-replay insert+sample, one update), so the loop's overhead beyond its parts shows.
+replay insert+sample, the iteration's updates with XLA's FLOP count of them) at 1 and 64 seeds, so
+the loop's overhead beyond its parts shows and so does what bounds each part. Matmul precision:
+every row at the first of --precision, plus a SAC row at the most seeds for each other one.
 Timed calls never recompile: each compiled function is called twice before timing.
 Writes `gpu.json` and `gpu.md` into --out and prints the JSON.
 """
@@ -88,39 +90,60 @@ def ours(base_cfg, seeds, segments=2):
     init = jax.jit(jax.vmap(p.init))
     seg = jax.jit(jax.vmap(p.segment, in_axes=(0, None)), donate_argnums=0)
     no = jnp.zeros((), bool)
-    compile_s, wall, m = _time_segments(lambda s: seg(s, no), init(seed_keys(cfg)), segments)
+    with jax.default_matmul_precision(cfg.matmul_precision):  # traced (and so compiled) under it
+        compile_s, wall, m = _time_segments(lambda s: seg(s, no), init(seed_keys(cfg)), segments)
     steps = cfg.eval_every * seeds
     updates = cfg.iters_per_segment * cfg.updates_per_iter * seeds
     finite = bool(np.all(np.isfinite(np.asarray(m["q_loss"]))))
     return {"seeds": seeds, "policy": cfg.policy, "flows": cfg.num_flows, "eval_mode": cfg.eval_mode,
-            "optimizer_layout": cfg.optimizer_layout, "segment_s": wall,
+            "optimizer_layout": cfg.optimizer_layout, "precision": cfg.matmul_precision, "segment_s": wall,
             "env_steps_per_s": steps / wall, "updates_per_s": updates / wall,
             "s_per_agent_per_1M": wall / steps * 1e6, "compile_s": compile_s, "finite": finite,
             "peak_gib_so_far": _peak_gib(),
             "eval_return_mean": float(np.nanmean(np.asarray(m["eval_return"]))) if np.isfinite(m["eval_return"]).any() else None}
 
 
-def parts(base_cfg):
-    """Each part of one iteration alone, one seed: env step x num_envs, replay insert+sample, update."""
-    from nfsac_jax import replay as replay_lib
-    from nfsac_jax.trainer import Program
+def _update_gflop(p, cfg, state, batch, seeds):
+    """XLA's FLOP count of one gradient update of every seed (cost analysis of the compiled update:
+    one update, no loop, so no while-loop trip count to guess)."""
+    def one(params, target, opt, key):
+        return p.update(params, target, opt, jnp.zeros((), jnp.int32), batch, key)[:3]
+    args = (state.params, state.target, state.opt_state, jax.random.split(jax.random.PRNGKey(4), seeds))
+    try:
+        cost = jax.jit(jax.vmap(one)).lower(*args).compile().cost_analysis()
+        cost = cost[0] if isinstance(cost, (list, tuple)) else cost
+        return float(cost["flops"]) / 1e9
+    except Exception:  # a backend without cost analysis: the timing still stands
+        return None
 
-    cfg = dataclasses.replace(base_cfg, seeds=1)
+
+def parts(base_cfg, seeds=1, n=20):
+    """Each part of one iteration alone, `seeds` vmapped seeds: env step x num_envs, replay
+    insert+sample, the iteration's updates; with XLA's FLOP count of those updates, so the achieved
+    FLOP/s says whether they are bound by launches (low) or by arithmetic (near the device's peak)."""
+    from nfsac_jax import replay as replay_lib
+    from nfsac_jax.trainer import Program, seed_keys
+
+    cfg = dataclasses.replace(base_cfg, seeds=seeds)
     p = Program(cfg)
-    state = jax.jit(p.init)(jax.random.PRNGKey(0))
-    n, k = 50, cfg.updates_per_iter
+    state = jax.jit(jax.vmap(p.init))(seed_keys(cfg))
+    k = cfg.updates_per_iter
+    keys = lambda i: jax.random.split(jax.random.PRNGKey(i), seeds)
 
     @jax.jit
-    def steps(env_state, key):
+    @jax.vmap
+    def steps(policy_params, env_state, key):
         def body(s, kk):
-            a = p.policy.sample_and_log_prob(state.params["policy"], s.obs, kk)[0]
+            a = p.policy.sample_and_log_prob(policy_params, s.obs, kk)[0]
             return jax.vmap(p.train_env.step)(s, a), None
         return jax.lax.scan(body, env_state, jax.random.split(key, n))[0]
 
+    tr = replay_lib.Transition(jnp.ones((cfg.num_envs, p.obs_size)), jnp.ones((cfg.num_envs, p.act_size)),
+                               jnp.ones((cfg.num_envs,)), jnp.ones((cfg.num_envs, p.obs_size)), jnp.zeros((cfg.num_envs,)))
+
     @jax.jit
+    @jax.vmap
     def replay_ops(replay, key):
-        tr = replay_lib.Transition(jnp.ones((cfg.num_envs, p.obs_size)), jnp.ones((cfg.num_envs, p.act_size)),
-                                   jnp.ones((cfg.num_envs,)), jnp.ones((cfg.num_envs, p.obs_size)), jnp.zeros((cfg.num_envs,)))
         def body(r, kk):
             r = replay_lib.insert(r, tr)
             def sample(c, k2):
@@ -129,21 +152,28 @@ def parts(base_cfg):
             return r, tot
         return jax.lax.scan(body, replay, jax.random.split(key, n))
 
-    replay = replay_lib.insert(state.replay, replay_lib.sample(state.replay, jax.random.PRNGKey(0), cfg.batch_size))
+    # one batch of each seed's replay, filled with transitions so the sample is of real rows
+    replay = jax.vmap(lambda r, key: replay_lib.insert(r, replay_lib.sample(r, key, cfg.batch_size)))(state.replay, keys(0))
+    batch = jax.vmap(lambda r, key: replay_lib.sample(r, key, cfg.batch_size))(replay, keys(1))
 
     @jax.jit
-    def updates(params, target, opt, key):
-        batch = replay_lib.sample(replay, key, cfg.batch_size)
+    @jax.vmap
+    def updates(params, target, opt, batch, key):
         def body(c, kk):
             out = p.update(c[0], c[1], c[2], jnp.zeros((), jnp.int32), batch, kk)
             return out[:3], out[3]["q_loss"]
         return jax.lax.scan(body, (params, target, opt), jax.random.split(key, n * k))[1]
 
-    t_env, _ = _timed(steps, state.env_state, jax.random.PRNGKey(1))
-    t_rep, _ = _timed(replay_ops, state.replay, jax.random.PRNGKey(2))
-    t_upd, _ = _timed(updates, state.params, state.target, state.opt_state, jax.random.PRNGKey(3))
+    t_env, _ = _timed(steps, state.params["policy"], state.env_state, keys(1))
+    t_rep, _ = _timed(replay_ops, state.replay, keys(2))
+    t_upd, _ = _timed(updates, state.params, state.target, state.opt_state, batch, keys(3))
     per_iter = {"env_step_ms": 1e3 * t_env / n, "replay_ms": 1e3 * t_rep / n, "updates_ms": 1e3 * t_upd / n}
     per_iter["sum_ms"] = sum(per_iter.values())
+    one_batch = jax.tree.map(lambda x: x[0], batch)
+    gflop = _update_gflop(p, cfg, state, one_batch, seeds)
+    if gflop is not None:  # FLOPs of the iteration's updates (all seeds) over their measured time
+        per_iter["updates_gflop_per_iter"] = gflop * k
+        per_iter["updates_tflop_per_s"] = gflop * k / per_iter["updates_ms"]
     return per_iter
 
 
@@ -207,14 +237,19 @@ def _ratios(res):
     ratios = {}
     first = res["settings"]["eval_modes"].split(",")[0]
     layout = res["settings"]["optimizer_layouts"].split(",")[0]
-    main_rows = [r for r in res["ours"] if r["optimizer_layout"] == layout]
+    precision = res["settings"].get("precision", "highest").split(",")[0]
+    prec = lambda r: r.get("precision", precision)
+    main_rows = [r for r in res["ours"] if r["optimizer_layout"] == layout and prec(r) == precision]
     by = {(r["policy"], r["seeds"]): r for r in main_rows if r["eval_mode"] == first}
     for r in main_rows:
         if r["eval_mode"] != first and ("gaussian", 1) in by:
             ratios[f"eval_{first}_over_{r['eval_mode']}_1seed"] = by[("gaussian", 1)]["env_steps_per_s"] / r["env_steps_per_s"]
     other = {}
     for r in res["ours"]:
-        if r["optimizer_layout"] != layout and r["seeds"] == 1:
+        if prec(r) != precision and ("gaussian", r["seeds"]) in by:  # speed of the other precision over the first
+            ratios[f"{prec(r)}_over_{precision}_sac_{r['seeds']}seeds"] = (
+                r["env_steps_per_s"] / by[("gaussian", r["seeds"])]["env_steps_per_s"])
+        if r["optimizer_layout"] != layout and r["seeds"] == 1 and prec(r) == precision:
             other[(r["optimizer_layout"], r["policy"])] = r
     for (lay, pol), r in other.items():
         name = "sac" if pol == "gaussian" else "nf"
@@ -233,9 +268,10 @@ def _ratios(res):
             ratios[f"nf_time_over_sac_{s}seeds"] = by[("gaussian", s)]["env_steps_per_s"] / by[("radial", s)]["env_steps_per_s"]
     if g1 and ("gaussian", 64) in by:
         ratios["aggregate_64_over_1"] = by[("gaussian", 64)]["env_steps_per_s"] / g1["env_steps_per_s"]
-    if g1 and res.get("parts"):
-        iter_ms = 1e3 * g1["segment_s"] / res["settings"]["iters"]
-        ratios["loop_overhead_vs_parts"] = iter_ms / res["parts"]["sum_ms"] - 1.0
+    for s, part in res.get("parts", {}).items():
+        if ("gaussian", int(s)) in by:
+            iter_ms = 1e3 * by[("gaussian", int(s))]["segment_s"] / res["settings"]["iters"]
+            ratios[f"loop_overhead_vs_parts_{s}seeds"] = iter_ms / part["sum_ms"] - 1.0
     return ratios
 
 
@@ -256,14 +292,16 @@ def _targets(res):
     big = [row for row in res["ours"] if row["seeds"] >= 64 and row["policy"] == "gaussian"]
     if big:
         out.append(("s per agent per 1M steps, >= 64 seeds", min(b["s_per_agent_per_1M"] for b in big), 5.0, False))
-    if "loop_overhead_vs_parts" in r:
-        out.append(("loop overhead beyond its parts, 1 seed", r["loop_overhead_vs_parts"], 0.20, False))
+    for s in res.get("parts", {}):
+        if f"loop_overhead_vs_parts_{s}seeds" in r:
+            out.append((f"loop overhead beyond its parts, {s} seeds", r[f"loop_overhead_vs_parts_{s}seeds"], 0.20, False))
     if res["ours"]:
         out.append(("compile s (slowest trainer row)", max(row["compile_s"] for row in res["ours"]), 60.0, False))
     return out
 
 
 def _markdown(res):
+    first_precision = res["settings"].get("precision", "highest").split(",")[0]
     lines = [f"device: {res['device']}  date: {res['date']}  jax {res['jax']}",
              "", "| trainer | seeds | env steps/s | updates/s | s per agent per 1M steps | compile s |",
              "|---|---|---|---|---|---|"]
@@ -272,6 +310,8 @@ def _markdown(res):
         name += f", eval {r['eval_mode']}"
         if r["optimizer_layout"] != "per_leaf":
             name += f", {r['optimizer_layout']} Adam"
+        if r.get("precision", first_precision) != first_precision:
+            name += f", precision {r['precision']}"
         lines.append(f"| {name} | {r['seeds']} | {r['env_steps_per_s']:.0f} | {r['updates_per_s']:.0f} | "
                      f"{r['s_per_agent_per_1M']:.1f} | {r['compile_s']:.1f} |")
     if res.get("brax"):
@@ -293,8 +333,8 @@ def _markdown(res):
             f"{n} envs {v['env_steps_per_s']:.0f} steps/s (compile {v['compile_s']:.1f} s)" for n, v in res["env_alone"].items())]
     if res.get("peak_gib") is not None:
         lines += ["", f"peak device memory of the process: {res['peak_gib']:.2f} GiB"]
-    if res.get("parts"):
-        lines += ["", "one iteration, one seed, parts alone (ms): " + ", ".join(f"{k} {v:.2f}" for k, v in res["parts"].items())]
+    for s, part in res.get("parts", {}).items():
+        lines += ["", f"one iteration, {s} seeds, parts alone: " + ", ".join(f"{k} {v:.2f}" for k, v in part.items())]
     return "\n".join(lines) + "\n"
 
 
@@ -323,7 +363,9 @@ def run(argv):
     ap.add_argument("--nf-seeds", default="1,64")
     ap.add_argument("--flows", type=int, default=5)
     ap.add_argument("--env-counts", default="128,1024,4096")
-    ap.add_argument("--precision", default="highest")
+    ap.add_argument("--precision", default="highest,default",
+                    help="matmul precisions (default | high | highest): every row uses the first; each other one "
+                         "adds a SAC row at the largest --seeds count, where the updates are bound by arithmetic")
     ap.add_argument("--brax-steps", type=int, default=0, help="0 skips Brax's trainer")
     ap.add_argument("--brax-evals", type=int, default=5)
     ap.add_argument("--eval-modes", default="overlap,end",
@@ -334,24 +376,29 @@ def run(argv):
     ap.add_argument("--rejax-seeds", default="1,64",
                     help="seed counts for rejax's SAC, each right after our SAC row at that count ('' skips; needs .[bench])")
     ap.add_argument("--rejax-env", default="", help="rejax's name of the task (default: brax/<--env>, MJX backend)")
+    ap.add_argument("--parts-seeds", default="1,64", help="seed counts at which each part of one iteration is timed alone")
     ap.add_argument("--skip-parts", action="store_true")
     ap.add_argument("--out", default="runs/bench")
     args = ap.parse_args(argv)
-    jax.config.update("jax_default_matmul_precision", args.precision)
+    precisions = args.precision.split(",")
 
     eval_every = args.num_envs * args.iters
     base = resolve(None, env=args.env, policy="gaussian", flows=0, hidden=(256, 256), critic_hidden=(256, 256),
                    num_envs=args.num_envs, updates_per_iter=args.updates, batch_size=args.batch,
                    buffer_size=args.buffer, start_steps=0, eval_every=eval_every, steps=eval_every * 4,
-                   eval_episodes=args.eval_episodes, alpha=0.05, matmul_precision=args.precision,
+                   eval_episodes=args.eval_episodes, alpha=0.05, matmul_precision=precisions[0],
                    eval_mode=args.eval_modes.split(",")[0],
                    optimizer_layout=args.optimizer_layouts.split(",")[0])
     gauss, flows = _counts("--seeds", args.seeds), _counts("--nf-seeds", args.nf_seeds)
     peer = _counts("--rejax-seeds", args.rejax_seeds)
+    part_counts = [] if args.skip_parts else _counts("--parts-seeds", args.parts_seeds)
     for mode in args.eval_modes.split(","):  # bad values fail here, before any compilation
         validate(dataclasses.replace(base, eval_mode=mode))
     for layout in args.optimizer_layouts.split(","):
         validate(dataclasses.replace(base, optimizer_layout=layout))
+    for precision in precisions:
+        validate(dataclasses.replace(base, matmul_precision=precision))
+    jax.config.update("jax_default_matmul_precision", precisions[0])  # the peers' rows run under the first
     os.makedirs(args.out, exist_ok=True)
     res = {"benchmark": "gpu", "date": datetime.date.today().isoformat(), "device": str(jax.devices()[0]),
            "jax": jax.__version__, "settings": vars(args), "ours": []}
@@ -367,8 +414,8 @@ def run(argv):
     if args.env_counts:
         res["env_alone"] = env_rates(args.env, [int(c) for c in args.env_counts.split(",")])
         save()
-    if not args.skip_parts:
-        res["parts"] = parts(base)
+    for s in part_counts:
+        res.setdefault("parts", {})[str(s)] = parts(base, s)
         save()
     if args.brax_steps:  # early, so a time limit cuts our larger configurations rather than the peer
         try:
@@ -404,6 +451,10 @@ def run(argv):
     for layout in args.optimizer_layouts.split(",")[1:]:  # the 1-seed pair, another Adam layout
         for cfg in (base, nf):
             res["ours"].append(ours(dataclasses.replace(cfg, optimizer_layout=layout), 1))
+            save()
+    for precision in precisions[1:]:  # SAC at the most seeds: there the updates are arithmetic-bound
+        if gauss:
+            res["ours"].append(ours(dataclasses.replace(base, matmul_precision=precision), max(gauss)))
             save()
     res["peak_gib"] = _peak_gib()
     save()
