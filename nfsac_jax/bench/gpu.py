@@ -103,7 +103,7 @@ def ours(base_cfg, seeds, segments=2):
             "eval_return_mean": float(np.nanmean(np.asarray(m["eval_return"]))) if np.isfinite(m["eval_return"]).any() else None}
 
 
-def _update_gflop(p, cfg, state, batch, seeds):
+def _update_gflop(p, state, batch, seeds):
     """XLA's FLOP count of one gradient update of every seed (cost analysis of the compiled update:
     one update, no loop, so no while-loop trip count to guess)."""
     def one(params, target, opt, key):
@@ -170,7 +170,7 @@ def parts(base_cfg, seeds=1, n=20):
     per_iter = {"env_step_ms": 1e3 * t_env / n, "replay_ms": 1e3 * t_rep / n, "updates_ms": 1e3 * t_upd / n}
     per_iter["sum_ms"] = sum(per_iter.values())
     one_batch = jax.tree.map(lambda x: x[0], batch)
-    gflop = _update_gflop(p, cfg, state, one_batch, seeds)
+    gflop = _update_gflop(p, state, one_batch, seeds)
     if gflop is not None:  # FLOPs of the iteration's updates (all seeds) over their measured time
         per_iter["updates_gflop_per_iter"] = gflop * k
         per_iter["updates_tflop_per_s"] = gflop * k / per_iter["updates_ms"]
