@@ -9,8 +9,8 @@ TASK     ?= hopper
 PROTOCOL ?= fast
 RUNS     ?= runs
 # JAX's persistent compilation cache for the training targets: a resumed or rerun preset loads its
-# compiled programs instead of compiling them again (a 4-segment toy run on the 2-core CPU: 17.9 s
-# wall cold, 8.1 s from the cache). `make bench-gpu` and the tests never use it (compile is measured).
+# compiled programs instead of compiling them again (2026-12-14, 2-core CPU, a 4-segment toy run:
+# 17.9 s wall cold, 8.1 s from the cache; docs/BENCHMARKS.md). `make bench-gpu` and the tests never use it (compile is measured).
 XLA_CACHE ?= $(RUNS)/.xla-cache
 TRAIN    := JAX_COMPILATION_CACHE_DIR=$(XLA_CACHE) JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=2 $(BIN)/nfsac train --quiet
 

@@ -69,9 +69,10 @@ def test_bench_gpu_bad_setting_fails_before_compiling(tmp_path, capsys, flag, va
 
 def test_rejax_ratio_pairs_equal_seed_counts():
     row = lambda pol, s, rate: {"policy": pol, "seeds": s, "eval_mode": "overlap", "optimizer_layout": "per_leaf",
+                                "precision": "highest",
                                 "env_steps_per_s": rate, "updates_per_s": 1.0, "s_per_agent_per_1M": 1.0,
                                 "compile_s": 1.0, "flows": 0, "segment_s": 1.0}
-    res = {"settings": {"eval_modes": "overlap", "optimizer_layouts": "per_leaf", "iters": 80},
+    res = {"settings": {"eval_modes": "overlap", "optimizer_layouts": "per_leaf", "precision": "highest", "iters": 80},
            "ours": [row("gaussian", 1, 300.0), row("gaussian", 64, 6400.0)],
            "rejax": [{"seeds": 1, "env_steps_per_s": 100.0, "updates_per_s": 1.0, "s_per_agent_per_1M": 1.0,
                       "compile_s": 2.0}, {"seeds": 64, "env_steps_per_s": 8000.0, "updates_per_s": 1.0,

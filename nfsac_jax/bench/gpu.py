@@ -164,7 +164,7 @@ def parts(base_cfg, seeds=1, n=20):
             return out[:3], out[3]["q_loss"]
         return jax.lax.scan(body, (params, target, opt), jax.random.split(key, n * k))[1]
 
-    t_env, _ = _timed(steps, state.params["policy"], state.env_state, keys(1))
+    t_env, _ = _timed(steps, state.params["policy"], state.env_state, keys(5))
     t_rep, _ = _timed(replay_ops, state.replay, keys(2))
     t_upd, _ = _timed(updates, state.params, state.target, state.opt_state, batch, keys(3))
     per_iter = {"env_step_ms": 1e3 * t_env / n, "replay_ms": 1e3 * t_rep / n, "updates_ms": 1e3 * t_upd / n}
@@ -237,19 +237,18 @@ def _ratios(res):
     ratios = {}
     first = res["settings"]["eval_modes"].split(",")[0]
     layout = res["settings"]["optimizer_layouts"].split(",")[0]
-    precision = res["settings"].get("precision", "highest").split(",")[0]
-    prec = lambda r: r.get("precision", precision)
-    main_rows = [r for r in res["ours"] if r["optimizer_layout"] == layout and prec(r) == precision]
+    precision = res["settings"]["precision"].split(",")[0]
+    main_rows = [r for r in res["ours"] if r["optimizer_layout"] == layout and r["precision"] == precision]
     by = {(r["policy"], r["seeds"]): r for r in main_rows if r["eval_mode"] == first}
     for r in main_rows:
         if r["eval_mode"] != first and ("gaussian", 1) in by:
             ratios[f"eval_{first}_over_{r['eval_mode']}_1seed"] = by[("gaussian", 1)]["env_steps_per_s"] / r["env_steps_per_s"]
     other = {}
     for r in res["ours"]:
-        if prec(r) != precision and ("gaussian", r["seeds"]) in by:  # speed of the other precision over the first
-            ratios[f"{prec(r)}_over_{precision}_sac_{r['seeds']}seeds"] = (
+        if r["precision"] != precision and ("gaussian", r["seeds"]) in by:  # the other precision over the first
+            ratios[f"{r['precision']}_over_{precision}_sac_{r['seeds']}seeds"] = (
                 r["env_steps_per_s"] / by[("gaussian", r["seeds"])]["env_steps_per_s"])
-        if r["optimizer_layout"] != layout and r["seeds"] == 1 and prec(r) == precision:
+        if r["optimizer_layout"] != layout and r["seeds"] == 1 and r["precision"] == precision:
             other[(r["optimizer_layout"], r["policy"])] = r
     for (lay, pol), r in other.items():
         name = "sac" if pol == "gaussian" else "nf"
@@ -301,7 +300,7 @@ def _targets(res):
 
 
 def _markdown(res):
-    first_precision = res["settings"].get("precision", "highest").split(",")[0]
+    first_precision = res["settings"]["precision"].split(",")[0]
     lines = [f"device: {res['device']}  date: {res['date']}  jax {res['jax']}",
              "", "| trainer | seeds | env steps/s | updates/s | s per agent per 1M steps | compile s |",
              "|---|---|---|---|---|---|"]
@@ -310,7 +309,7 @@ def _markdown(res):
         name += f", eval {r['eval_mode']}"
         if r["optimizer_layout"] != "per_leaf":
             name += f", {r['optimizer_layout']} Adam"
-        if r.get("precision", first_precision) != first_precision:
+        if r["precision"] != first_precision:
             name += f", precision {r['precision']}"
         lines.append(f"| {name} | {r['seeds']} | {r['env_steps_per_s']:.0f} | {r['updates_per_s']:.0f} | "
                      f"{r['s_per_agent_per_1M']:.1f} | {r['compile_s']:.1f} |")
