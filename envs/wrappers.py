@@ -2,7 +2,8 @@
 
 Evaluation uses the time-limited environment without auto-reset; training uses
 `AutoReset(TimeLimit(task))`, which keeps the true last observation of a finished episode in
-`info["final_obs"]` so the replay stores the real next state (never the reset one).
+`info["final_obs"]` so the replay stores the real next state (never the reset one). Its
+starts="cached" restarts from a start cached per env instead of computing a reset every step.
 """
 from __future__ import annotations
 
@@ -58,12 +59,42 @@ class TimeLimit(Wrapper):
         return nstate.replace(done=done, info=info)
 
 
-class AutoReset(Wrapper):
-    """Resets an environment the step it finishes, from a fresh key (not a cached first state).
+STARTS = ("fresh", "cached")
+# Info entries AutoReset owns: never part of a start (a start holding a start would nest forever).
+_OWN = ("reset_key", "final_obs", "next_start")
 
-    Keeps its own key in `info["reset_key"]`; `info["final_obs"]` is the observation the step
-    reached before any reset, which is what the replay must store as the next observation.
+
+def _start_of(state):
+    """What a restart takes from a start state: physics, observation, metrics, and the info entries
+    of the wrapped env's reset except `truncation` (which describes the step just taken)."""
+    info = {name: value for name, value in state.info.items() if name not in _OWN and name != "truncation"}
+    return {"pipeline_state": state.pipeline_state, "obs": state.obs, "metrics": dict(state.metrics), "info": info}
+
+
+class AutoReset(Wrapper):
+    """Restarts an environment the step it finishes. `info["final_obs"]` is the observation the step
+    reached before any restart, which is what the replay must store as the next observation; reward,
+    done and `info["truncation"]` describe the step just taken. `info["reset_key"]` holds its own key.
+
+    starts="fresh" (default): every restart is a new reset from a fresh key. Under vmap a reset cannot
+    be skipped for the envs that did not finish, so `step` computes one reset for every env at every
+    step (on MJX tasks MuJoCo's forward pass: +20% per step, hopper with 128 envs on a 2-core CPU).
+
+    starts="cached": `info["next_start"]` holds the start the env takes at its next episode end
+    (physics, observation, metrics and the reset's info entries), and `step` restarts from it, so no
+    reset is computed in `step`. `adopt` caches the adopted state itself (no extra reset); `refresh`
+    (per env; vmap it) draws a new cached start with one real reset from `info["reset_key"]`. An env
+    that ends several episodes between two refreshes restarts from the same start each time (and
+    whatever the start holds repeats too, e.g. keys a task keeps in its info); Brax's auto-reset
+    wrapper caches one start per env and never refreshes. Every start is still a fresh draw from the
+    task's start distribution. The cache costs a second copy of each env's start state in memory.
     """
+
+    def __init__(self, env, starts: str = "fresh"):
+        super().__init__(env)
+        if starts not in STARTS:
+            raise ValueError(f"starts: got {starts!r}; allowed: {', '.join(STARTS)}")
+        self.starts = starts
 
     def reset(self, key):
         key, sub = jax.random.split(key)
@@ -71,34 +102,52 @@ class AutoReset(Wrapper):
 
     def adopt(self, state, key):
         """An auto-resetting state from a state of the wrapped env (e.g. `env.reset(k)`, so that an
-        episode starts exactly where an unwrapped one with key k starts); later resets draw from `key`."""
+        episode starts exactly where an unwrapped one with key k starts); later resets draw from `key`.
+        With starts="cached" the adopted state is also the cached start."""
         info = dict(state.info)
+        if self.starts == "cached":
+            info["next_start"] = _start_of(state)
         info["reset_key"] = key
         info["final_obs"] = state.obs
         return state.replace(info=info)
 
-    def step(self, state, action):
+    def refresh(self, state):
+        """starts="cached": a new cached start, one reset drawn from `info["reset_key"]` (split; the
+        rest kept). The running episode is untouched."""
+        if self.starts != "cached":
+            raise ValueError(f"refresh: needs starts='cached', this wrapper has starts={self.starts!r}")
         key, sub = jax.random.split(state.info["reset_key"])
-        nstate = self.env.step(state, action)
-        fresh = self.env.reset(sub)
-        done = nstate.done > 0
+        info = dict(state.info)
+        info["next_start"] = _start_of(self.env.reset(sub))
+        info["reset_key"] = key
+        return state.replace(info=info)
 
-        fresh_info = dict(fresh.info)
-        # Keep every info key of the stepped state; take the fresh episode's values where done.
+    def step(self, state, action):
+        if self.starts == "cached":
+            key, start = state.info["reset_key"], state.info["next_start"]
+            nstate = self.env.step(state, action)
+        else:
+            key, sub = jax.random.split(state.info["reset_key"])
+            nstate = self.env.step(state, action)
+            start = _start_of(self.env.reset(sub))
+        done = nstate.done > 0
+        pick = lambda s, n: jax.tree_util.tree_map(lambda a, b: jnp.where(done, a, b), s, n)
+
+        # Keep every info key of the stepped state; take the start's values where done.
         info = {}
         for name, value in nstate.info.items():
-            # truncation describes the step just taken: the trainer needs it for this transition.
-            if name in fresh_info and name != "truncation":
-                info[name] = jax.tree_util.tree_map(lambda f, n: jnp.where(done, f, n), fresh_info[name], value)
+            if name in start["info"]:  # (truncation is not: it describes the step just taken)
+                info[name] = pick(start["info"][name], value)
             else:
                 info[name] = value
+        if self.starts == "cached":
+            info["next_start"] = start  # the same start until the next refresh
         info["reset_key"] = key
         info["final_obs"] = nstate.obs
-        merged = nstate.replace(
-            pipeline_state=jax.tree_util.tree_map(lambda f, n: jnp.where(done, f, n), fresh.pipeline_state, nstate.pipeline_state),
-            obs=jnp.where(done, fresh.obs, nstate.obs),
-            metrics=jax.tree_util.tree_map(lambda f, n: jnp.where(done, f, n), fresh.metrics, nstate.metrics),
+        # reward and done describe the step just taken, not the new episode.
+        return nstate.replace(
+            pipeline_state=pick(start["pipeline_state"], nstate.pipeline_state),
+            obs=jnp.where(done, start["obs"], nstate.obs),
+            metrics=pick(start["metrics"], nstate.metrics),
             info=info,
         )
-        # reward and done describe the step just taken, not the fresh episode.
-        return merged

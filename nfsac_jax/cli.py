@@ -60,6 +60,8 @@ _TRAIN_FLAGS = [
      "the same updates, fewer GPU kernels)"),
     ("--eval-mode", "eval_mode", str, "end (evaluate after each segment) | overlap (evaluation episodes step with "
      "the next segments' training environments; reported when they finish)"),
+    ("--train-resets", "train_resets", str, "fresh (a finished training env restarts from a new reset: one reset "
+     "per env per step under vmap) | segment (from a start cached per env, redrawn once per segment)"),
     ("--out", "out", str, "run folder"),
 ]
 

@@ -20,6 +20,7 @@ ALGOS = ("sac", "td3")
 PRECISIONS = ("default", "high", "highest")
 EVAL_MODES = ("end", "overlap")
 OPTIMIZER_LAYOUTS = ("per_leaf", "flat")
+TRAIN_RESETS = ("fresh", "segment")
 
 
 class ConfigError(ValueError):
@@ -91,6 +92,12 @@ class Config:
     # the same updates (up to float rounding) in fewer compiled kernels, for the latency-bound GPU update; on the 2-core CPU
     # no faster (docs/BENCHMARKS.md) and not measured on a GPU yet, so not the default.
     optimizer_layout: str = "per_leaf"
+    # fresh: a training env that finishes restarts from a new reset, which under vmap means one reset
+    # of every env at every step (an MJX forward pass: +20% per hopper step, 128 envs, 2-core CPU,
+    # 2026-12-14; README). segment: each env restarts from a start cached per env and redrawn once at
+    # the start of each segment (envs.AutoReset starts="cached"): no reset per step, but the episodes
+    # an env finishes within one segment all restart from the same start. Evaluation is unchanged.
+    train_resets: str = "fresh"
     out: Optional[str] = None
 
     # ---- derived quantities (not fields) ----
@@ -216,6 +223,7 @@ def validate(cfg: Config) -> Config:
     _choice("matmul_precision", cfg.matmul_precision, PRECISIONS)
     _choice("eval_mode", cfg.eval_mode, EVAL_MODES)
     _choice("optimizer_layout", cfg.optimizer_layout, OPTIMIZER_LAYOUTS)
+    _choice("train_resets", cfg.train_resets, TRAIN_RESETS)
     _int_at_least("flows", cfg.flows, 0)
     if cfg.policy != "gaussian" and cfg.flows < 1:
         raise ConfigError("flows", f"policy {cfg.policy} needs flows >= 1 (use --policy gaussian for none)")

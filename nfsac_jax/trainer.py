@@ -107,7 +107,8 @@ class Program:
         """`env`: an already built (time-limited) environment to use instead of envs.make(cfg.env)."""
         self.cfg = validate(cfg)
         self.eval_env = env if env is not None else envs.make(cfg.env, episode_length=cfg.episode_length)
-        self.train_env = envs.AutoReset(self.eval_env)
+        # train_resets "segment": restarts from a start cached per env, redrawn in `segment`
+        self.train_env = envs.AutoReset(self.eval_env, starts="cached" if cfg.train_resets == "segment" else "fresh")
         self.obs_size = int(self.eval_env.observation_size)
         self.act_size = int(self.eval_env.action_size)
         self.policy = make_policy(cfg, self.act_size)
@@ -405,7 +406,11 @@ class Program:
     def segment(self, state: TrainState, analyse=False):
         """`iters_per_segment` iterations, then an evaluation (and, when `analyse`, the shape KL).
         `analyse` is a scalar bool that is the same for every seed (vmap it with in_axes None so
-        lax.cond stays a real branch). Returns (state, metrics of scalars)."""
+        lax.cond stays a real branch). Returns (state, metrics of scalars).
+        train_resets "segment": first one reset per training env, its next start (the evaluation
+        episodes in flight need none: they are masked once they end)."""
+        if self.cfg.train_resets == "segment":
+            state = state.replace(env_state=jax.vmap(self.train_env.refresh)(state.env_state))
         state, m = jax.lax.scan(self.iteration, state, None, length=self.cfg.iters_per_segment)
         key, k_eval = jax.random.split(state.key)
         state = state.replace(key=key)

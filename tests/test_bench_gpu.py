@@ -13,17 +13,22 @@ def test_bench_gpu_rows_ratios_and_targets(tmp_path):
     res = run(["--env", "four_goals", "--num-envs", "4", "--iters", "3", "--batch", "32", "--updates", "2",
                "--buffer", "2048", "--seeds", "1,2", "--nf-seeds", "1", "--flows", "2", "--env-counts", "4",
                "--eval-episodes", "2", "--optimizer-layouts", "per_leaf,flat", "--rejax-seeds", "",
-               "--parts-seeds", "1,2", "--precision", "highest,default", "--out", out])
+               "--parts-seeds", "1,2", "--precision", "highest,default", "--train-resets", "fresh,segment",
+               "--out", out])
     rows = [(r["policy"], r["seeds"], r["eval_mode"]) for r in res["ours"]]
     # SAC and SAC-NF paired at 1 seed, then SAC at 2, then the second evaluation mode's 1-seed row,
-    # then the 1-seed pair with the second Adam layout, then SAC at the most seeds, second precision
+    # then the second kind of training restart's 1-seed row, then the 1-seed pair with the second
+    # Adam layout, then SAC at the most seeds, second precision
     assert rows == [("gaussian", 1, "overlap"), ("radial", 1, "overlap"), ("gaussian", 2, "overlap"),
-                    ("gaussian", 1, "end"), ("gaussian", 1, "overlap"), ("radial", 1, "overlap"),
-                    ("gaussian", 2, "overlap")]
-    assert [r["optimizer_layout"] for r in res["ours"]] == ["per_leaf"] * 4 + ["flat"] * 2 + ["per_leaf"]
-    assert [r["precision"] for r in res["ours"]] == ["highest"] * 6 + ["default"]
+                    ("gaussian", 1, "end"), ("gaussian", 1, "overlap"), ("gaussian", 1, "overlap"),
+                    ("radial", 1, "overlap"), ("gaussian", 2, "overlap")]
+    assert [r["train_resets"] for r in res["ours"]] == ["fresh"] * 4 + ["segment"] + ["fresh"] * 3
+    assert [r["optimizer_layout"] for r in res["ours"]] == ["per_leaf"] * 5 + ["flat"] * 2 + ["per_leaf"]
+    assert [r["precision"] for r in res["ours"]] == ["highest"] * 7 + ["default"]
     assert res["ratios"]["default_over_highest_sac_2seeds"] == pytest.approx(
-        res["ours"][6]["env_steps_per_s"] / res["ours"][2]["env_steps_per_s"])
+        res["ours"][7]["env_steps_per_s"] / res["ours"][2]["env_steps_per_s"])
+    assert res["ratios"]["segment_over_fresh_resets_sac_1seed"] == pytest.approx(
+        res["ours"][4]["env_steps_per_s"] / res["ours"][0]["env_steps_per_s"])
     for key in ("flat_over_per_leaf_sac_1seed", "flat_over_per_leaf_nf_1seed", "nf_time_over_sac_1seeds_flat"):
         assert res["ratios"][key] > 0
     assert all(r["finite"] and r["env_steps_per_s"] > 0 and r["compile_s"] > 0 for r in res["ours"])
@@ -36,6 +41,7 @@ def test_bench_gpu_rows_ratios_and_targets(tmp_path):
     for s in ("1", "2"):
         part = res["parts"][s]
         assert part["sum_ms"] == pytest.approx(part["env_step_ms"] + part["replay_ms"] + part["updates_ms"])
+        assert part["env_step_cached_ms"] > 0  # the env step with cached starts, beside the fresh one
         iter_ms = 1e3 * res["ours"][0 if s == "1" else 2]["segment_s"] / 3
         assert res["ratios"][f"loop_overhead_vs_parts_{s}seeds"] == pytest.approx(iter_ms / part["sum_ms"] - 1)
         assert part["updates_tflop_per_s"] == pytest.approx(part["updates_gflop_per_iter"] / part["updates_ms"])
@@ -49,6 +55,7 @@ def test_bench_gpu_rows_ratios_and_targets(tmp_path):
     assert "| ours SAC-NF (2 radial), eval overlap, flat Adam | 1 |" in md
     assert "| SAC-NF time / SAC time, 1 seeds <= 1.15 |" in md and "| compile s (slowest trainer row) <= 60 |" in md
     assert "| ours SAC, eval overlap, precision default | 2 |" in md
+    assert "| ours SAC, eval overlap, segment resets | 1 |" in md
     assert "| loop overhead beyond its parts, 2 seeds <= 0.2 |" in md and "one iteration, 2 seeds, parts alone" in md
 
 
@@ -57,6 +64,7 @@ def test_bench_gpu_rows_ratios_and_targets(tmp_path):
     ("--rejax-seeds", "1,x", ("--rejax-seeds", "positive integers")),
     ("--precision", "highest,tf32", ("matmul_precision", "default, high, highest")),
     ("--parts-seeds", "0", ("--parts-seeds", "positive integers")),
+    ("--train-resets", "fresh,bogus", ("train_resets", "fresh, segment")),
 ])
 def test_bench_gpu_bad_setting_fails_before_compiling(tmp_path, capsys, flag, value, words):
     from nfsac_jax.bench import main
@@ -69,10 +77,11 @@ def test_bench_gpu_bad_setting_fails_before_compiling(tmp_path, capsys, flag, va
 
 def test_rejax_ratio_pairs_equal_seed_counts():
     row = lambda pol, s, rate: {"policy": pol, "seeds": s, "eval_mode": "overlap", "optimizer_layout": "per_leaf",
-                                "precision": "highest",
+                                "precision": "highest", "train_resets": "fresh",
                                 "env_steps_per_s": rate, "updates_per_s": 1.0, "s_per_agent_per_1M": 1.0,
                                 "compile_s": 1.0, "flows": 0, "segment_s": 1.0}
-    res = {"settings": {"eval_modes": "overlap", "optimizer_layouts": "per_leaf", "precision": "highest", "iters": 80},
+    res = {"settings": {"eval_modes": "overlap", "optimizer_layouts": "per_leaf", "precision": "highest",
+                        "train_resets": "fresh", "iters": 80},
            "ours": [row("gaussian", 1, 300.0), row("gaussian", 64, 6400.0)],
            "rejax": [{"seeds": 1, "env_steps_per_s": 100.0, "updates_per_s": 1.0, "s_per_agent_per_1M": 1.0,
                       "compile_s": 2.0}, {"seeds": 64, "env_steps_per_s": 8000.0, "updates_per_s": 1.0,

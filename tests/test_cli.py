@@ -31,6 +31,7 @@ BASE = ["train", "--steps", "100", "--eval-every", "100", "--seeds", "1", "--qui
     (["--hidden", "8,x"], "--hidden"),
     (["--hidden", "0"], "hidden"),
     (["--matmul-precision", "tf32"], "matmul_precision"),
+    (["--train-resets", "bogus"], "train_resets: got 'bogus'; allowed: fresh, segment"),
     (["--gamma", "1.5"], "gamma"),
     (["--bogus"], "unrecognized"),
 ])

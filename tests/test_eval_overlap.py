@@ -70,15 +70,23 @@ def test_overlap_reports_late_and_drains_at_the_end(both):
     assert all(r["env_steps"] == 120 for r in drained)
 
 
-def test_overlap_resumes_exactly(tmp_path, both):
-    _, over = both
+@pytest.mark.parametrize("train_resets", ["fresh", "segment"])
+def test_overlap_resumes_exactly(tmp_path, both, train_resets):
+    end, over = both
     out = str(tmp_path / "run")
-    run(cfg(eval_mode="overlap", steps=50, out=out), progress=False)
-    resumed = run(cfg(eval_mode="overlap", steps=120, out=out), resume=True, progress=False)
-    a, b = evals(over.rows), evals(resumed.rows)
+    run(cfg(eval_mode="overlap", train_resets=train_resets, steps=50, out=out), progress=False)
+    resumed = run(cfg(eval_mode="overlap", train_resets=train_resets, steps=120, out=out), resume=True, progress=False)
+    if train_resets == "fresh":
+        a, b, tol = evals(over.rows), evals(resumed.rows), 1e-6
+    else:
+        # cached starts (their checkpointed cache included, resumed mid-run): four_goals starts every
+        # episode at the origin, so training is that of fresh restarts, and the overlapped
+        # evaluations equal the end-of-segment ones
+        a, b, tol = evals(end.rows), evals(resumed.rows), 1e-5
+        assert resumed.program.train_env.starts == "cached"
     assert sorted(a) == sorted(b)
     for k in a:
-        np.testing.assert_allclose(b[k], a[k], rtol=1e-6, atol=1e-6)
+        np.testing.assert_allclose(b[k], a[k], rtol=tol, atol=tol)
 
 
 def test_unknown_eval_mode_is_rejected():

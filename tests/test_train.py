@@ -10,7 +10,7 @@ import pytest
 import envs
 from nfsac_jax.config import resolve
 from nfsac_jax.runner import run
-from nfsac_jax.trainer import build, make_train, seed_keys
+from nfsac_jax.trainer import Program, build, make_train, seed_keys
 
 TINY = dict(steps=200, eval_every=100, seeds=2, batch_size=32, buffer_size=500, start_steps=50,
             critic_hidden=(16, 16), eval_episodes=2)
@@ -55,6 +55,39 @@ def test_replay_stores_true_next_obs_and_terminal_flags():
     # next_obs is the position one move of at most max_step away, never the reset start point
     step = np.linalg.norm(data.next_obs - data.obs, axis=-1)
     assert step.max() <= task.max_step * np.sqrt(2) + 1e-5
+
+
+def test_segment_resets_redraw_the_cached_starts_once_per_segment():
+    # random starts, 4-step episodes, 12 iterations per segment, 2 envs: an env restarts at
+    # iterations 4, 8 from the start drawn when segment 1 began (S1), at 12 from S1 too (its episode
+    # ended in segment 1's last iteration), at 16, 20 from the one drawn when segment 2 began (S2)
+    from envs.toy import FourGoals
+    from envs.wrappers import TimeLimit
+
+    cfg = tiny(seeds=1, policy="gaussian", flows=0, num_envs=2, eval_every=24, steps=48, batch_size=16,
+               buffer_size=48, eval_episodes=1, analysis_every=0, train_resets="segment")
+    p = Program(cfg, env=TimeLimit(FourGoals(start_noise=0.1), 4))
+    assert p.train_env.starts == "cached"
+    state = jax.jit(p.init)(jax.random.PRNGKey(0))
+    seg = jax.jit(p.segment)
+    s0 = np.asarray(state.env_state.obs)
+    state, m1 = seg(state)
+    s1 = np.asarray(state.env_state.info["next_start"]["obs"])
+    state, m2 = seg(state)
+    s2 = np.asarray(state.env_state.info["next_start"]["obs"])
+    obs = np.asarray(state.replay.data.obs).reshape(24, 2, 2)  # [iteration, env, xy]
+    next_obs = np.asarray(state.replay.data.next_obs).reshape(24, 2, 2)
+    np.testing.assert_array_equal(obs[0], s0)
+    for t in (4, 8, 12):
+        np.testing.assert_array_equal(obs[t], s1)
+    for t in (16, 20):
+        np.testing.assert_array_equal(obs[t], s2)
+    assert np.all(np.abs(s0 - s1) > 0) and np.all(np.abs(s1 - s2) > 0)
+    assert np.all(np.abs(next_obs[3] - obs[4]) > 0)  # the replay keeps the true last obs, not the restart
+    for m in (m1, m2):
+        assert np.isfinite(float(m["q_loss"])) and np.isfinite(float(m["eval_return"]))
+        assert int(m["nonfinite"].max()) == -1
+    assert int(m2["updates"]) > 0
 
 
 def test_gaussian_v_critic_td3_and_autotune_run():

@@ -169,3 +169,99 @@ def test_wrappers_can_be_copied():
     env = AutoReset(envs.make("pitfall"))
     clone = copy.deepcopy(env)
     assert clone.episode_length == 50
+
+
+# ---- starts="cached": restarts from a start cached per env, refreshed on demand
+
+
+def _noisy(length=3, starts="cached"):
+    """FourGoals with random starts (N(0, 0.1^2) around the origin), episodes of `length` steps."""
+    return AutoReset(TimeLimit(FourGoals(start_noise=0.1), length), starts=starts)
+
+
+def _run_episode(step, s, length, action=jnp.array([0.5, 0.25])):
+    for _ in range(length):
+        prev = np.asarray(s.obs)
+        s = step(s, action)
+    return s, prev
+
+
+def test_cached_start_restarts_from_the_cache_and_keeps_final_obs():
+    env = _noisy()
+    step = jax.jit(env.step)
+    s = env.reset(jax.random.PRNGKey(0))
+    # adopt caches the adopted state itself: no extra reset
+    np.testing.assert_array_equal(np.asarray(s.info["next_start"]["obs"]), np.asarray(s.obs))
+    assert set(s.info["next_start"]["info"]) == {"pos", "t", "steps"}  # not truncation, not its own keys
+    s = jax.jit(env.refresh)(s)
+    cached = np.asarray(s.info["next_start"]["obs"])
+    s, prev = _run_episode(step, s, 3)
+    assert float(s.done) == 1.0 and float(s.info["truncation"]) == 1.0 and float(s.reward) != 0.0
+    # the true last observation: one move of 0.2 * action from the previous one
+    np.testing.assert_allclose(np.asarray(s.info["final_obs"]), prev + 0.2 * np.array([0.5, 0.25]), atol=1e-6)
+    assert not np.allclose(np.asarray(s.info["final_obs"]), cached)
+    # the new episode starts at the cached start, physics and info included
+    np.testing.assert_array_equal(np.asarray(s.obs), cached)
+    np.testing.assert_array_equal(np.asarray(s.pipeline_state), cached)
+    np.testing.assert_array_equal(np.asarray(s.info["pos"]), cached)
+    assert int(s.info["steps"]) == 0 and int(s.info["t"]) == 0
+    s = step(s, jnp.zeros(2))
+    assert float(s.done) == 0.0 and float(s.info["truncation"]) == 0.0 and int(s.info["steps"]) == 1
+
+
+def test_cached_start_repeats_until_refreshed_and_refresh_leaves_the_episode_alone():
+    env = _noisy()
+    step, refresh = jax.jit(env.step), jax.jit(env.refresh)
+    s = refresh(env.reset(jax.random.PRNGKey(1)))
+    first, _ = _run_episode(step, s, 3)
+    second, _ = _run_episode(step, first, 3)
+    assert float(first.done) == float(second.done) == 1.0
+    np.testing.assert_array_equal(np.asarray(first.obs), np.asarray(second.obs))  # same start twice
+    # refresh: a new start from the key (split, the rest kept), the running episode untouched
+    mid = step(second, jnp.array([1.0, 0.0]))
+    fresh = refresh(mid)
+    assert not np.allclose(np.asarray(fresh.info["next_start"]["obs"]), np.asarray(mid.info["next_start"]["obs"]))
+    key, sub = jax.random.split(mid.info["reset_key"])
+    np.testing.assert_array_equal(np.asarray(fresh.info["reset_key"]), np.asarray(key))
+    np.testing.assert_allclose(np.asarray(fresh.info["next_start"]["obs"]), np.asarray(env.env.reset(sub).obs), atol=1e-6)
+    for name in ("obs", "pipeline_state", "reward", "done"):
+        np.testing.assert_array_equal(np.asarray(getattr(fresh, name)), np.asarray(getattr(mid, name)))
+    for name in ("pos", "t", "steps", "truncation", "final_obs"):
+        np.testing.assert_array_equal(np.asarray(fresh.info[name]), np.asarray(mid.info[name]))
+    # the episode runs on, and its end restarts at the new start
+    end, _ = _run_episode(step, fresh, 2)
+    assert float(end.done) == 1.0
+    np.testing.assert_array_equal(np.asarray(end.obs), np.asarray(fresh.info["next_start"]["obs"]))
+
+
+def test_cached_start_vmapped_with_terminations_matches_fresh_dynamics():
+    # Pitfall (a fixed start): cached and fresh restarts are the same episodes, terminations included
+    n, T = 16, 40
+    acts = jax.random.uniform(jax.random.PRNGKey(1), (T, n, 2), minval=-1.0, maxval=1.0)
+    acts = acts.at[:, : n // 2].set(jnp.clip(acts[:, : n // 2] + jnp.array([-0.8, 0.0]), -1, 1))
+    keys = jax.random.split(jax.random.PRNGKey(0), n)
+
+    def rollout(env):
+        def body(s, a):
+            ns = jax.vmap(env.step)(s, a)
+            return ns, (ns.obs, ns.info["final_obs"], ns.done, ns.info["truncation"], ns.reward, ns.info["steps"])
+        return jax.tree_util.tree_map(np.asarray, jax.jit(lambda k: jax.lax.scan(body, jax.vmap(env.reset)(k), acts)[1])(keys))
+
+    fresh = rollout(AutoReset(TimeLimit(Pitfall(), 12)))
+    cached = rollout(AutoReset(TimeLimit(Pitfall(), 12), starts="cached"))
+    done, trunc = fresh[2] > 0, fresh[3] > 0
+    assert (done & ~trunc).any() and trunc.any()
+    for a, b in zip(fresh, cached):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_fresh_starts_have_no_cache_and_unknown_starts_are_rejected():
+    env = AutoReset(envs.make("pitfall"), starts="fresh")
+    s = env.reset(jax.random.PRNGKey(0))
+    assert set(s.info) == {"pos", "t", "steps", "truncation", "reset_key", "final_obs"}
+    assert set(env.step(s, LEFT).info) == set(s.info)
+    assert AutoReset(envs.make("pitfall")).starts == "fresh"
+    with pytest.raises(ValueError, match="refresh"):
+        env.refresh(s)
+    with pytest.raises(ValueError, match="starts: got 'segment'; allowed: fresh, cached"):
+        AutoReset(envs.make("pitfall"), starts="segment")

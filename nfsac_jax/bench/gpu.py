@@ -6,6 +6,8 @@ for 1M environment steps, compile time, peak GPU memory; and each part alone (en
 replay insert+sample, the iteration's updates with XLA's FLOP count of them) at 1 and 64 seeds, so
 the loop's overhead beyond its parts shows and so does what bounds each part. Matmul precision:
 every row at the first of --precision, plus a SAC row at the most seeds for each other one.
+Training restarts (`train_resets`): every row at the first of --train-resets, plus a 1-seed SAC row
+for each other one; the parts time the env step with both kinds of restart.
 Timed calls never recompile: each compiled function is called twice before timing.
 Writes `gpu.json` and `gpu.md` into --out and prints the JSON.
 """
@@ -96,7 +98,8 @@ def ours(base_cfg, seeds, segments=2):
     updates = cfg.iters_per_segment * cfg.updates_per_iter * seeds
     finite = bool(np.all(np.isfinite(np.asarray(m["q_loss"]))))
     return {"seeds": seeds, "policy": cfg.policy, "flows": cfg.num_flows, "eval_mode": cfg.eval_mode,
-            "optimizer_layout": cfg.optimizer_layout, "precision": cfg.matmul_precision, "segment_s": wall,
+            "optimizer_layout": cfg.optimizer_layout, "precision": cfg.matmul_precision,
+            "train_resets": cfg.train_resets, "segment_s": wall,
             "env_steps_per_s": steps / wall, "updates_per_s": updates / wall,
             "s_per_agent_per_1M": wall / steps * 1e6, "compile_s": compile_s, "finite": finite,
             "peak_gib_so_far": _peak_gib(),
@@ -120,7 +123,10 @@ def _update_gflop(p, state, batch, seeds):
 def parts(base_cfg, seeds=1, n=20):
     """Each part of one iteration alone, `seeds` vmapped seeds: env step x num_envs, replay
     insert+sample, the iteration's updates; with XLA's FLOP count of those updates, so the achieved
-    FLOP/s says whether they are bound by launches (low) or by arithmetic (near the device's peak)."""
+    FLOP/s says whether they are bound by launches (low) or by arithmetic (near the device's peak).
+    The env step is the config's (`env_step_ms`, in the sum) and, beside it, the step with the
+    other kind of restart (`env_step_cached_ms` or `env_step_fresh_ms`, not in the sum)."""
+    import envs
     from nfsac_jax import replay as replay_lib
     from nfsac_jax.trainer import Program, seed_keys
 
@@ -130,13 +136,24 @@ def parts(base_cfg, seeds=1, n=20):
     k = cfg.updates_per_iter
     keys = lambda i: jax.random.split(jax.random.PRNGKey(i), seeds)
 
-    @jax.jit
-    @jax.vmap
-    def steps(policy_params, env_state, key):
-        def body(s, kk):
-            a = p.policy.sample_and_log_prob(policy_params, s.obs, kk)[0]
-            return jax.vmap(p.train_env.step)(s, a), None
-        return jax.lax.scan(body, env_state, jax.random.split(key, n))[0]
+    def stepper(env):
+        @jax.jit
+        @jax.vmap
+        def steps(policy_params, env_state, key):
+            def body(s, kk):
+                a = p.policy.sample_and_log_prob(policy_params, s.obs, kk)[0]
+                return jax.vmap(env.step)(s, a), None
+            return jax.lax.scan(body, env_state, jax.random.split(key, n))[0]
+        return steps
+
+    # the same envs with the other kind of restart: re-adopted, so each holds what its step reads
+    other = "fresh" if p.train_env.starts == "cached" else "cached"
+    other_env = envs.AutoReset(p.eval_env, starts=other)
+
+    def readopt(s):
+        info = {name: v for name, v in s.info.items() if name != "next_start"}
+        return other_env.adopt(s.replace(info=info), s.info["reset_key"])
+    other_state = jax.jit(jax.vmap(jax.vmap(readopt)))(state.env_state)
 
     tr = replay_lib.Transition(jnp.ones((cfg.num_envs, p.obs_size)), jnp.ones((cfg.num_envs, p.act_size)),
                                jnp.ones((cfg.num_envs,)), jnp.ones((cfg.num_envs, p.obs_size)), jnp.zeros((cfg.num_envs,)))
@@ -164,11 +181,13 @@ def parts(base_cfg, seeds=1, n=20):
             return out[:3], out[3]["q_loss"]
         return jax.lax.scan(body, (params, target, opt), jax.random.split(key, n * k))[1]
 
-    t_env, _ = _timed(steps, state.params["policy"], state.env_state, keys(5))
+    t_env, _ = _timed(stepper(p.train_env), state.params["policy"], state.env_state, keys(5))
+    t_other, _ = _timed(stepper(other_env), state.params["policy"], other_state, keys(5))
     t_rep, _ = _timed(replay_ops, state.replay, keys(2))
     t_upd, _ = _timed(updates, state.params, state.target, state.opt_state, batch, keys(3))
     per_iter = {"env_step_ms": 1e3 * t_env / n, "replay_ms": 1e3 * t_rep / n, "updates_ms": 1e3 * t_upd / n}
     per_iter["sum_ms"] = sum(per_iter.values())
+    per_iter[f"env_step_{other}_ms"] = 1e3 * t_other / n
     one_batch = jax.tree.map(lambda x: x[0], batch)
     gflop = _update_gflop(p, state, one_batch, seeds)
     if gflop is not None:  # FLOPs of the iteration's updates (all seeds) over their measured time
@@ -238,13 +257,22 @@ def _ratios(res):
     first = res["settings"]["eval_modes"].split(",")[0]
     layout = res["settings"]["optimizer_layouts"].split(",")[0]
     precision = res["settings"]["precision"].split(",")[0]
-    main_rows = [r for r in res["ours"] if r["optimizer_layout"] == layout and r["precision"] == precision]
+    resets = res["settings"]["train_resets"].split(",")[0]
+    same_build = [r for r in res["ours"] if r["optimizer_layout"] == layout and r["precision"] == precision]
+    main_rows = [r for r in same_build if r["train_resets"] == resets]
     by = {(r["policy"], r["seeds"]): r for r in main_rows if r["eval_mode"] == first}
+    for r in same_build:  # another kind of training restart over the first, the same 1-seed SAC row otherwise
+        if (r["train_resets"] != resets and r["eval_mode"] == first and (r["policy"], r["seeds"]) == ("gaussian", 1)
+                and ("gaussian", 1) in by):
+            ratios[f"{r['train_resets']}_over_{resets}_resets_sac_1seed"] = (
+                r["env_steps_per_s"] / by[("gaussian", 1)]["env_steps_per_s"])
     for r in main_rows:
         if r["eval_mode"] != first and ("gaussian", 1) in by:
             ratios[f"eval_{first}_over_{r['eval_mode']}_1seed"] = by[("gaussian", 1)]["env_steps_per_s"] / r["env_steps_per_s"]
     other = {}
     for r in res["ours"]:
+        if r["train_resets"] != resets:
+            continue
         if r["precision"] != precision and ("gaussian", r["seeds"]) in by:  # the other precision over the first
             ratios[f"{r['precision']}_over_{precision}_sac_{r['seeds']}seeds"] = (
                 r["env_steps_per_s"] / by[("gaussian", r["seeds"])]["env_steps_per_s"])
@@ -311,6 +339,8 @@ def _markdown(res):
             name += f", {r['optimizer_layout']} Adam"
         if r["precision"] != first_precision:
             name += f", precision {r['precision']}"
+        if r["train_resets"] != "fresh":
+            name += f", {r['train_resets']} resets"
         lines.append(f"| {name} | {r['seeds']} | {r['env_steps_per_s']:.0f} | {r['updates_per_s']:.0f} | "
                      f"{r['s_per_agent_per_1M']:.1f} | {r['compile_s']:.1f} |")
     if res.get("brax"):
@@ -369,6 +399,9 @@ def run(argv):
     ap.add_argument("--brax-evals", type=int, default=5)
     ap.add_argument("--eval-modes", default="overlap,end",
                     help="evaluation modes: every trainer row uses the first; each other one adds a 1-seed SAC row")
+    ap.add_argument("--train-resets", default="fresh",
+                    help="training restarts (fresh, segment: a start cached per env, redrawn once per segment): "
+                         "every row uses the first; each other one adds a 1-seed SAC row")
     ap.add_argument("--optimizer-layouts", default="per_leaf",
                     help="Adam layouts (per_leaf, flat): every row uses the first; each other one adds a "
                          "1-seed SAC and SAC-NF pair")
@@ -386,13 +419,15 @@ def run(argv):
                    num_envs=args.num_envs, updates_per_iter=args.updates, batch_size=args.batch,
                    buffer_size=args.buffer, start_steps=0, eval_every=eval_every, steps=eval_every * 4,
                    eval_episodes=args.eval_episodes, alpha=0.05, matmul_precision=precisions[0],
-                   eval_mode=args.eval_modes.split(",")[0],
+                   eval_mode=args.eval_modes.split(",")[0], train_resets=args.train_resets.split(",")[0],
                    optimizer_layout=args.optimizer_layouts.split(",")[0])
     gauss, flows = _counts("--seeds", args.seeds), _counts("--nf-seeds", args.nf_seeds)
     peer = _counts("--rejax-seeds", args.rejax_seeds)
     part_counts = [] if args.skip_parts else _counts("--parts-seeds", args.parts_seeds)
     for mode in args.eval_modes.split(","):  # bad values fail here, before any compilation
         validate(dataclasses.replace(base, eval_mode=mode))
+    for resets in args.train_resets.split(","):
+        validate(dataclasses.replace(base, train_resets=resets))
     for layout in args.optimizer_layouts.split(","):
         validate(dataclasses.replace(base, optimizer_layout=layout))
     for precision in precisions:
@@ -446,6 +481,9 @@ def run(argv):
             save()
     for mode in args.eval_modes.split(",")[1:]:  # the same 1-seed SAC, another evaluation mode
         res["ours"].append(ours(dataclasses.replace(base, eval_mode=mode), 1))
+        save()
+    for resets in args.train_resets.split(",")[1:]:  # the same 1-seed SAC, another kind of restart
+        res["ours"].append(ours(dataclasses.replace(base, train_resets=resets), 1))
         save()
     for layout in args.optimizer_layouts.split(",")[1:]:  # the 1-seed pair, another Adam layout
         for cfg in (base, nf):
