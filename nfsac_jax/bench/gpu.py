@@ -7,7 +7,7 @@ replay insert+sample, the iteration's updates with XLA's FLOP count of them) at 
 the loop's overhead beyond its parts shows and so does what bounds each part. Matmul precision:
 every row at the first of --precision, plus a SAC row at the most seeds for each other one.
 Training restarts (`train_resets`): every row at the first of --train-resets, plus a 1-seed SAC row
-for each other one; the parts time the env step with both kinds of restart.
+for each other one, and then the parts also time the env step with the other kind of restart.
 Timed calls never recompile: each compiled function is called twice before timing.
 Writes `gpu.json` and `gpu.md` into --out and prints the JSON.
 """
@@ -120,12 +120,13 @@ def _update_gflop(p, state, batch, seeds):
         return None
 
 
-def parts(base_cfg, seeds=1, n=20):
+def parts(base_cfg, seeds=1, n=20, other_resets=False):
     """Each part of one iteration alone, `seeds` vmapped seeds: env step x num_envs, replay
     insert+sample, the iteration's updates; with XLA's FLOP count of those updates, so the achieved
     FLOP/s says whether they are bound by launches (low) or by arithmetic (near the device's peak).
-    The env step is the config's (`env_step_ms`, in the sum) and, beside it, the step with the
-    other kind of restart (`env_step_cached_ms` or `env_step_fresh_ms`, not in the sum)."""
+    The env step is the config's (`env_step_ms`, in the sum) and, with `other_resets`, beside it the
+    step with the other kind of restart (`env_step_cached_ms` or `env_step_fresh_ms`, not in the
+    sum; off by default: it is one more MJX compile)."""
     import envs
     from nfsac_jax import replay as replay_lib
     from nfsac_jax.trainer import Program, seed_keys
@@ -146,14 +147,14 @@ def parts(base_cfg, seeds=1, n=20):
             return jax.lax.scan(body, env_state, jax.random.split(key, n))[0]
         return steps
 
-    # the same envs with the other kind of restart: re-adopted, so each holds what its step reads
-    other = "fresh" if p.train_env.starts == "cached" else "cached"
-    other_env = envs.AutoReset(p.eval_env, starts=other)
+    if other_resets:  # the same envs with the other kind of restart: re-adopted, so each holds what its step reads
+        other = "fresh" if p.train_env.starts == "cached" else "cached"
+        other_env = envs.AutoReset(p.eval_env, starts=other)
 
-    def readopt(s):
-        info = {name: v for name, v in s.info.items() if name != "next_start"}
-        return other_env.adopt(s.replace(info=info), s.info["reset_key"])
-    other_state = jax.jit(jax.vmap(jax.vmap(readopt)))(state.env_state)
+        def readopt(s):
+            info = {name: v for name, v in s.info.items() if name != "next_start"}
+            return other_env.adopt(s.replace(info=info), s.info["reset_key"])
+        other_state = jax.jit(jax.vmap(jax.vmap(readopt)))(state.env_state)
 
     tr = replay_lib.Transition(jnp.ones((cfg.num_envs, p.obs_size)), jnp.ones((cfg.num_envs, p.act_size)),
                                jnp.ones((cfg.num_envs,)), jnp.ones((cfg.num_envs, p.obs_size)), jnp.zeros((cfg.num_envs,)))
@@ -182,12 +183,13 @@ def parts(base_cfg, seeds=1, n=20):
         return jax.lax.scan(body, (params, target, opt), jax.random.split(key, n * k))[1]
 
     t_env, _ = _timed(stepper(p.train_env), state.params["policy"], state.env_state, keys(5))
-    t_other, _ = _timed(stepper(other_env), state.params["policy"], other_state, keys(5))
     t_rep, _ = _timed(replay_ops, state.replay, keys(2))
     t_upd, _ = _timed(updates, state.params, state.target, state.opt_state, batch, keys(3))
     per_iter = {"env_step_ms": 1e3 * t_env / n, "replay_ms": 1e3 * t_rep / n, "updates_ms": 1e3 * t_upd / n}
     per_iter["sum_ms"] = sum(per_iter.values())
-    per_iter[f"env_step_{other}_ms"] = 1e3 * t_other / n
+    if other_resets:
+        t_other, _ = _timed(stepper(other_env), state.params["policy"], other_state, keys(5))
+        per_iter[f"env_step_{other}_ms"] = 1e3 * t_other / n
     one_batch = jax.tree.map(lambda x: x[0], batch)
     gflop = _update_gflop(p, state, one_batch, seeds)
     if gflop is not None:  # FLOPs of the iteration's updates (all seeds) over their measured time
@@ -449,7 +451,7 @@ def run(argv):
         res["env_alone"] = env_rates(args.env, [int(c) for c in args.env_counts.split(",")])
         save()
     for s in part_counts:
-        res.setdefault("parts", {})[str(s)] = parts(base, s)
+        res.setdefault("parts", {})[str(s)] = parts(base, s, other_resets="," in args.train_resets)
         save()
     if args.brax_steps:  # early, so a time limit cuts our larger configurations rather than the peer
         try:
