@@ -283,7 +283,8 @@ class Program:
         """One batched step of the training envs and every evaluation episode in flight: one
         vmapped env.step over num_envs + C*E environments (on a GPU that costs what num_envs alone
         costs), then split back. The concatenate/split copies the env states (MJX data, a few KB
-        per env) every iteration; keeping both in one array would avoid that, not measured yet."""
+        per env; with train_resets "segment" twice that, each env's cached start included) every
+        iteration; keeping both in one array would avoid that, not measured yet."""
         c, e = evals.ret.shape
         n = self.cfg.num_envs
         eval_action = jax.vmap(self.policy.deterministic_action)(evals.policy, evals.env_state.obs)
@@ -409,7 +410,7 @@ class Program:
         lax.cond stays a real branch). Returns (state, metrics of scalars).
         train_resets "segment": first one reset per training env, its next start (the evaluation
         episodes in flight need none: they are masked once they end)."""
-        if self.cfg.train_resets == "segment":
+        if self.train_env.starts == "cached":  # (train_resets "segment", chosen in __init__)
             state = state.replace(env_state=jax.vmap(self.train_env.refresh)(state.env_state))
         state, m = jax.lax.scan(self.iteration, state, None, length=self.cfg.iters_per_segment)
         key, k_eval = jax.random.split(state.key)
