@@ -216,9 +216,16 @@ def _cmd_figure(args) -> int:
             continue
         if not os.path.isfile(os.path.join(run, "config.json")):
             return _bad(f"runs: {run!r} is not a run folder (no config.json)")
+        # curves read metrics.csv (a run still training has one); the trajectory figures the policy
+        need = "metrics.csv" if args.kind == "curves" else "policy.msgpack"
+        if not os.path.isfile(os.path.join(run, need)):
+            return _bad(f"runs: {run!r} has no {need} (figure {args.kind} needs it)")
     out = args.out or (None if args.kind == "all" else args.runs[0])
-    for path in FIGURES[args.kind](args.runs, out):
+    paths = FIGURES[args.kind](args.runs, out)
+    for path in paths:
         print(path)
+    if not paths:
+        print("figure: no run folder with an evaluation yet; nothing drawn", file=sys.stderr)
     return 0
 
 

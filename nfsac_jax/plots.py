@@ -1,6 +1,7 @@
 """The paper's figures from run folders (matplotlib, Agg): toy trajectories and learning curves.
 
-Reads run folders only (config.json, policy.msgpack, metrics.csv); never trains.
+Reads run folders only (config.json, policy.msgpack, metrics.csv); never trains. Learning curves
+need only config.json and metrics.csv, so they draw a run that is still training.
 """
 from __future__ import annotations
 
@@ -104,6 +105,7 @@ def curves(run_dirs, out_dir: str, window: int = 7) -> list[str]:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7, 4.5))
+    drawn = 0
     for run in run_dirs:
         by_seed = {}
         for seed, rows in read_metrics(run).items():
@@ -112,12 +114,19 @@ def curves(run_dirs, out_dir: str, window: int = 7) -> list[str]:
             pts = sorted((r.get("eval_env_steps", r["env_steps"]), r["eval_return"]) for r in rows
                          if np.isfinite(r["eval_return"]))
             by_seed[seed] = pts
-        n = min(len(v) for v in by_seed.values())
+        n = min((len(v) for v in by_seed.values()), default=0)
+        if n == 0:  # a run still compiling or before its first evaluation: nothing to draw yet
+            continue
+        drawn += 1
         x = np.array([p[0] for p in next(iter(by_seed.values()))[:n]])
         ys = np.array([[p[1] for p in v[:n]] for v in by_seed.values()])
         mean, std = smooth(ys.mean(0), window), smooth(ys.std(0), window)
-        ax.plot(x, mean, label=f"{_label(run)} ({os.path.basename(os.path.normpath(run))})")
+        unfinished = "" if os.path.isfile(os.path.join(run, "summary.json")) else f", unfinished: to {x[-1] / 1000:.0f}k"
+        ax.plot(x, mean, label=f"{_label(run)} ({os.path.basename(os.path.normpath(run))}{unfinished})")
         ax.fill_between(x, mean - std, mean + std, alpha=0.2)
+    if drawn == 0:
+        plt.close(fig)
+        return []
     ax.set_xlabel("environment steps")
     ax.set_ylabel("evaluation return")
     ax.legend(fontsize=8)
@@ -133,7 +142,9 @@ def all_figures(roots, out_dir=None) -> list[str]:
     groups = defaultdict(lambda: defaultdict(list))
     for root in roots:
         for folder, _, files in sorted(os.walk(root)):
-            if "config.json" in files and "metrics.csv" in files and "policy.msgpack" in files:
+            # curves need only metrics.csv, so a run still training (no policy.msgpack yet) is drawn
+            # to its last evaluation; the trajectory figures need the trained policy
+            if "config.json" in files and "metrics.csv" in files:
                 with open(os.path.join(folder, "config.json")) as f:
                     env = json.load(f)["env"]
                 groups[os.path.dirname(folder)][env].append(folder)
@@ -141,11 +152,12 @@ def all_figures(roots, out_dir=None) -> list[str]:
     for parent, by_env in sorted(groups.items()):
         for env, runs in sorted(by_env.items()):
             dest = out_dir or parent
-            if env == "four_goals":
-                paths += four_goals(runs, dest)
-            elif env == "pitfall":
-                paths += pitfall(runs, dest)
-            paths += [p for p in curves(runs, os.path.join(dest, f"curves_{env}"))]
+            trained = [r for r in runs if os.path.isfile(os.path.join(r, "policy.msgpack"))]
+            if env == "four_goals" and trained:
+                paths += four_goals(trained, dest)
+            elif env == "pitfall" and trained:
+                paths += pitfall(trained, dest)
+            paths += curves(runs, os.path.join(dest, f"curves_{env}"))
     return paths
 
 

@@ -82,3 +82,47 @@ def test_unfinished_run_without_an_evaluation_yet(tmp_path):
         f.write("seed,env_steps,eval_return,eval_env_steps\n0,10240,,\n1,10240,,\n")
     md, _, _ = build("mujoco", [root], "fast")
     assert "| ant | - (unfinished: 10k steps, no evaluation yet) | - | - | - |" in md
+
+
+def test_curves_draw_runs_still_training(tmp_path, capsys):
+    # `make curves` while a run trains: it has config.json and metrics.csv, no policy.msgpack nor
+    # summary.json yet; a run still compiling (no evaluation yet) is left out, not an error
+    from nfsac_jax.plots import all_figures
+
+    root = str(tmp_path)
+    done = fake_run(root, "hopper-sac-fast", [3000.0, 3200.0], 70_406)
+    open(os.path.join(done, "policy.msgpack"), "wb").close()
+    running = fake_run(root, "hopper-sacnf-fast", [800.0, 1000.0], 3_861)
+    os.remove(os.path.join(running, "summary.json"))
+    compiling = fake_run(root, "walker2d-sac-fast", [1.0, 2.0], 70_406)
+    os.remove(os.path.join(compiling, "summary.json"))
+    with open(os.path.join(compiling, "metrics.csv"), "w") as f:
+        f.write("seed,env_steps,eval_return,kl_to_gaussian\n0,10240,,\n1,10240,,\n")
+    also_compiling = os.path.join(root, "hopper-td3-fast")
+    os.makedirs(also_compiling)
+    for name in ("config.json", "metrics.csv"):
+        with open(os.path.join(compiling, name)) as src, open(os.path.join(also_compiling, name), "w") as dst:
+            dst.write(src.read().replace("walker2d", "hopper"))
+    paths = all_figures([root])
+    assert paths == [os.path.join(root, "curves_hopper", "curves.png")]  # no walker2d figure: nothing to draw
+    assert os.path.getsize(paths[0]) > 5000
+    # a folder holding only the running run still gets its curves
+    alone = tmp_path / "alone"
+    os.makedirs(alone)
+    os.rename(running, alone / "hopper-sacnf-fast")
+    running = str(alone / "hopper-sacnf-fast")
+    assert all_figures([str(alone)]) == [str(alone / "curves_hopper" / "curves.png")]
+    # explicit folders: the running one draws; a folder with no evaluation draws nothing and says so
+    assert main(["figure", "curves", running, "--out", str(tmp_path / "one")]) == 0
+    assert os.path.isfile(tmp_path / "one" / "curves.png")
+    capsys.readouterr()
+    assert main(["figure", "curves", compiling, "--out", str(tmp_path / "none")]) == 0
+    assert "nothing drawn" in capsys.readouterr().err
+    assert not os.path.exists(tmp_path / "none" / "curves.png")
+    # the trajectory figures need the trained policy: a clear error, exit 2
+    assert main(["figure", "four_goals", running]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "policy.msgpack" in err and len(err.splitlines()) == 1
+    os.remove(os.path.join(running, "metrics.csv"))
+    assert main(["figure", "curves", running]) == 2
+    assert "metrics.csv" in capsys.readouterr().err
