@@ -205,7 +205,7 @@ def _cmd_table(args) -> int:
 def _cmd_figure(args) -> int:
     import os
 
-    from nfsac_jax.plots import FIGURES
+    from nfsac_jax.plots import FIGURES, NEEDS
 
     if args.kind not in FIGURES:
         return _bad(f"figure: unknown figure {args.kind!r}; allowed: {', '.join(FIGURES)}")
@@ -216,8 +216,7 @@ def _cmd_figure(args) -> int:
             continue
         if not os.path.isfile(os.path.join(run, "config.json")):
             return _bad(f"runs: {run!r} is not a run folder (no config.json)")
-        # curves read metrics.csv (a run still training has one); the trajectory figures the policy
-        need = "metrics.csv" if args.kind == "curves" else "policy.msgpack"
+        need = NEEDS[args.kind]
         if not os.path.isfile(os.path.join(run, need)):
             return _bad(f"runs: {run!r} has no {need} (figure {args.kind} needs it)")
     out = args.out or (None if args.kind == "all" else args.runs[0])

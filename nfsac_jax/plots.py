@@ -152,13 +152,14 @@ def all_figures(roots, out_dir=None) -> list[str]:
     for parent, by_env in sorted(groups.items()):
         for env, runs in sorted(by_env.items()):
             dest = out_dir or parent
-            trained = [r for r in runs if os.path.isfile(os.path.join(r, "policy.msgpack"))]
-            if env == "four_goals" and trained:
-                paths += four_goals(trained, dest)
-            elif env == "pitfall" and trained:
-                paths += pitfall(trained, dest)
+            if env in ("four_goals", "pitfall"):
+                trained = [r for r in runs if os.path.isfile(os.path.join(r, NEEDS[env]))]
+                paths += FIGURES[env](trained, dest) if trained else []
             paths += curves(runs, os.path.join(dest, f"curves_{env}"))
     return paths
 
 
 FIGURES = {"four_goals": four_goals, "pitfall": pitfall, "curves": curves, "all": all_figures}
+# the file of a run folder each figure reads besides config.json: the curves draw from metrics.csv
+# (a run still training has one), the trajectory figures sample the trained policy
+NEEDS = {"four_goals": "policy.msgpack", "pitfall": "policy.msgpack", "curves": "metrics.csv"}
