@@ -126,3 +126,31 @@ def test_curves_draw_runs_still_training(tmp_path, capsys):
     os.remove(os.path.join(running, "metrics.csv"))
     assert main(["figure", "curves", running]) == 2
     assert "metrics.csv" in capsys.readouterr().err
+
+
+def test_rebuild_runs_from_archived_csv_feeds_the_table(tmp_path):
+    # docs/rebuild_runs.py turns an archived {preset}.csv (no summary.json beside it) back into a run
+    # folder; its summary is runner.summarize over the rows, so the cell is the rows' best per seed
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "rebuild_runs", os.path.join(os.path.dirname(__file__), "..", "docs", "rebuild_runs.py"))
+    rebuild_runs = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(rebuild_runs)
+    archive, out = tmp_path / "archive", tmp_path / "out"
+    archive.mkdir()
+    csv_path = archive / "hopper-sac-fast.csv"
+    with open(csv_path, "w") as f:
+        f.write("seed,env_steps,eval_return,eval_env_steps\n")
+        for s in range(5):
+            for i in range(1, 4):
+                f.write(f"{s},{i * 10240},{100.0 * s + 10 * i if i > 1 else ''},{(i - 1) * 10240}\n")
+    folder = rebuild_runs.rebuild(str(out), str(csv_path), wall_s=12.5)
+    summary = json.load(open(os.path.join(folder, "summary.json")))
+    assert summary["per_seed_max_eval_return"] == [30.0, 130.0, 230.0, 330.0, 430.0]
+    assert summary["wall_s"] == 12.5 and summary["policy_params"] == 70_406
+    assert json.load(open(os.path.join(folder, "config.json")))["preset"] == "hopper-sac-fast"
+    md, _, _ = build("mujoco", [str(out)], "fast")
+    assert "| hopper | 230 +- 141 | - | - | - |" in md
+    with pytest.raises(SystemExit, match="exists"):  # never overwrites a folder
+        rebuild_runs.rebuild(str(out), str(csv_path))
