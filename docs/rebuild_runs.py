@@ -10,8 +10,9 @@ For each `{preset}.csv` (a run's metrics.csv) this writes OUT/{preset}/ with
 - summary.json: `{preset}.summary.json` beside the CSV if it was archived, else `runner.summarize`
   over the CSV's rows (the run's own summary is the same function over the same rows), with the wall
   time WALL_S if given (else NaN) and `policy_params` from `analysis.policy_param_count`.
-Not part of the library; it reads only what a training run wrote. Refuses to write into an OUT
-folder that already holds one of the presets.
+Not part of the library; it reads only what a training run wrote. Bad input (a file that is not an
+archived {preset}.csv, an unknown preset, an OUT folder that already holds one of the presets) exits
+with a one-line error and code 2, and nothing that existed is overwritten.
 """
 from __future__ import annotations
 
@@ -32,7 +33,7 @@ def rebuild(out: str, csv_path: str, wall_s: float = math.nan) -> str:
     preset = os.path.basename(csv_path)[: -len(".csv")]
     folder = os.path.join(out, preset)
     if os.path.exists(folder):
-        raise SystemExit(f"out: {folder} exists; give an empty OUT folder")
+        raise FileExistsError(f"out: {folder} exists; give an OUT folder without it")
     cfg = resolve(preset)
     env = make_env(cfg.env)
     params = policy_param_count(cfg, env.observation_size, env.action_size)
@@ -53,12 +54,29 @@ def rebuild(out: str, csv_path: str, wall_s: float = math.nan) -> str:
     return folder
 
 
-if __name__ == "__main__":
-    if len(sys.argv) < 3:
-        raise SystemExit(__doc__.split("\n\n")[1].strip())
-    out = sys.argv[1]
-    for arg in sys.argv[2:]:
+def main(argv) -> int:
+    if len(argv) < 2:
+        print("usage: " + __doc__.split("\n\n")[1].strip(), file=sys.stderr)
+        return 2
+    out, jobs = argv[0], []
+    for arg in argv[1:]:  # check every argument before writing anything
         path, _, wall = arg.partition(":")
         if not path.endswith(".csv") or not os.path.isfile(path):
-            raise SystemExit(f"ARCHIVED: {path!r} is not an archived {{preset}}.csv file")
-        print(rebuild(out, path, float(wall) if wall else math.nan))
+            print(f"ARCHIVED: {path!r} is not an archived {{preset}}.csv file", file=sys.stderr)
+            return 2
+        try:
+            jobs.append((path, float(wall) if wall else math.nan))
+        except ValueError:
+            print(f"WALL_S: got {wall!r} after {path!r}; allowed: a number of seconds", file=sys.stderr)
+            return 2
+    for path, wall in jobs:
+        try:
+            print(rebuild(out, path, wall))
+        except (FileExistsError, ValueError) as err:  # ConfigError (unknown preset) is a ValueError
+            print(err, file=sys.stderr)
+            return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

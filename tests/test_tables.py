@@ -152,5 +152,12 @@ def test_rebuild_runs_from_archived_csv_feeds_the_table(tmp_path):
     assert json.load(open(os.path.join(folder, "config.json")))["preset"] == "hopper-sac-fast"
     md, _, _ = build("mujoco", [str(out)], "fast")
     assert "| hopper | 230 +- 141 | - | - | - |" in md
-    with pytest.raises(SystemExit, match="exists"):  # never overwrites a folder
-        rebuild_runs.rebuild(str(out), str(csv_path))
+    before = open(os.path.join(folder, "summary.json")).read()
+    assert rebuild_runs.main([str(out), str(csv_path)]) == 2  # never overwrites a folder
+    assert open(os.path.join(folder, "summary.json")).read() == before
+    bad = archive / "nope-sac-fast.csv"
+    bad.write_text(csv_path.read_text())
+    assert rebuild_runs.main([str(tmp_path / "out2"), str(bad)]) == 2  # unknown preset
+    assert rebuild_runs.main([str(tmp_path / "out2"), str(csv_path) + ":soon"]) == 2
+    assert rebuild_runs.main([str(tmp_path / "out2"), str(archive / "missing.csv")]) == 2
+    assert not (tmp_path / "out2").exists()
