@@ -7,9 +7,9 @@ For each `{preset}.csv` (a run's metrics.csv) this writes OUT/{preset}/ with
 - config.json: the preset resolved as `nfsac train --preset {preset}` would (the archived runs used
   their presets unchanged), with `policy_params` added;
 - metrics.csv: the archived file;
-- summary.json: `{preset}.summary.json` beside the CSV if it was archived, else `runner.summarize`
-  over the CSV's rows (the run's own summary is the same function over the same rows), with the wall
-  time WALL_S if given (else NaN) and `policy_params` from `analysis.policy_param_count`.
+- summary.json: `{preset}.summary.json` beside the CSV if it was archived, else
+  `tables.summary_from_metrics` (`runner.summarize` over the CSV's rows, as the run itself does),
+  with the wall time WALL_S if given (else NaN) and the `policy_params` of config.json.
 Not part of the library; it reads only what a training run wrote. Bad input (a file that is not an
 archived {preset}.csv, an unknown preset, an OUT folder that already holds one of the presets) exits
 with a one-line error and code 2, and nothing that existed is overwritten.
@@ -23,17 +23,26 @@ import shutil
 import sys
 
 
-def rebuild(out: str, csv_path: str, wall_s: float = math.nan) -> str:
-    from envs import make as make_env
-    from nfsac_jax.analysis import policy_param_count
+def _preset_of(out: str, csv_path: str) -> tuple[str, str]:
+    """(preset, folder to write); FileExistsError if the folder exists, ConfigError (a ValueError)
+    if the preset is unknown."""
     from nfsac_jax.config import resolve
-    from nfsac_jax.plots import read_metrics
-    from nfsac_jax.runner import summarize
 
     preset = os.path.basename(csv_path)[: -len(".csv")]
     folder = os.path.join(out, preset)
     if os.path.exists(folder):
         raise FileExistsError(f"out: {folder} exists; give an OUT folder without it")
+    resolve(preset)
+    return preset, folder
+
+
+def rebuild(out: str, csv_path: str, wall_s: float = math.nan) -> str:
+    from envs import make as make_env
+    from nfsac_jax.analysis import policy_param_count
+    from nfsac_jax.config import resolve
+    from nfsac_jax.tables import summary_from_metrics
+
+    preset, folder = _preset_of(out, csv_path)
     cfg = resolve(preset)
     env = make_env(cfg.env)
     params = policy_param_count(cfg, env.observation_size, env.action_size)
@@ -45,10 +54,7 @@ def rebuild(out: str, csv_path: str, wall_s: float = math.nan) -> str:
     if os.path.exists(archived):
         shutil.copyfile(archived, os.path.join(folder, "summary.json"))
     else:
-        rows = [{"seed": seed, "env_steps": int(r["env_steps"]),
-                 "eval_return": r["eval_return"] if math.isfinite(r["eval_return"]) else ""}
-                for seed, seed_rows in read_metrics(folder).items() for r in seed_rows]
-        summary = dict(summarize(rows, cfg.seeds, wall_s), policy_params=params)
+        summary, _ = summary_from_metrics(folder, wall_s)
         with open(os.path.join(folder, "summary.json"), "w") as f:
             json.dump(summary, f, indent=2)
     return folder
@@ -69,12 +75,13 @@ def main(argv) -> int:
         except ValueError:
             print(f"WALL_S: got {wall!r} after {path!r}; allowed: a number of seconds", file=sys.stderr)
             return 2
-    for path, wall in jobs:
         try:
-            print(rebuild(out, path, wall))
+            _preset_of(out, path)
         except (FileExistsError, ValueError) as err:  # ConfigError (unknown preset) is a ValueError
             print(err, file=sys.stderr)
             return 2
+    for path, wall in jobs:
+        print(rebuild(out, path, wall))
     return 0
 
 

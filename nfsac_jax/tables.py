@@ -48,6 +48,14 @@ def _summary_of(folder: str) -> dict:
     if os.path.exists(path):
         with open(path) as f:
             return dict(json.load(f), finished=True)
+    summary, evaluated = summary_from_metrics(folder)
+    return dict(summary, finished=False, evaluated_steps=evaluated)
+
+
+def summary_from_metrics(folder: str, wall_s: float = float("nan")) -> tuple[dict, int]:
+    """(summary, step of the last evaluated policy) of a run folder from its config.json and
+    metrics.csv alone: `runner.summarize` over the evaluations in the CSV (what the run writes as
+    summary.json when it finishes), with `policy_params` from config.json if it has them."""
     from nfsac_jax.plots import read_metrics
     from nfsac_jax.runner import summarize
 
@@ -61,8 +69,8 @@ def _summary_of(folder: str) -> dict:
                 evaluated = max(evaluated, int(r.get("eval_env_steps", r["env_steps"])))
             rows.append({"seed": seed, "env_steps": int(r["env_steps"]),
                          "eval_return": r["eval_return"] if scored else ""})
-    return dict(summarize(rows, int(config["seeds"]), wall_s=float("nan")),
-                policy_params=config.get("policy_params"), finished=False, evaluated_steps=evaluated)
+    summary = dict(summarize(rows, int(config["seeds"]), wall_s=wall_s), policy_params=config.get("policy_params"))
+    return summary, evaluated
 
 
 def _rows_of(table):

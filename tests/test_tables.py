@@ -160,4 +160,5 @@ def test_rebuild_runs_from_archived_csv_feeds_the_table(tmp_path):
     assert rebuild_runs.main([str(tmp_path / "out2"), str(bad)]) == 2  # unknown preset
     assert rebuild_runs.main([str(tmp_path / "out2"), str(csv_path) + ":soon"]) == 2
     assert rebuild_runs.main([str(tmp_path / "out2"), str(archive / "missing.csv")]) == 2
+    assert rebuild_runs.main([str(tmp_path / "out2"), str(csv_path), str(bad)]) == 2  # checked before writing
     assert not (tmp_path / "out2").exists()
