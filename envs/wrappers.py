@@ -49,7 +49,7 @@ class TimeLimit(Wrapper):
 
     def step(self, state, action):
         steps = state.info["steps"] + 1
-        nstate = self.env.step(state, action)
+        nstate = self.env.step(_cleared(state), action)
         terminated = nstate.done > 0
         timeout = steps >= self.episode_length
         info = dict(nstate.info)
@@ -57,6 +57,14 @@ class TimeLimit(Wrapper):
         info["truncation"] = jnp.where(timeout & ~terminated, 1.0, 0.0).astype(jnp.float32)
         done = jnp.where(terminated | timeout, 1.0, 0.0).astype(jnp.float32)
         return nstate.replace(done=done, info=info)
+
+
+def _cleared(state):
+    """`state` with done = 0: the step about to be taken starts a live step, whatever the last step
+    ended with. A task's step need not write `done` (Brax's halfcheetah never does), so a `done = 1`
+    kept from the previous step (an episode end, reported by AutoReset with the restarted state)
+    would otherwise stick and end every later step."""
+    return state.replace(done=jnp.zeros_like(state.done))
 
 
 STARTS = ("fresh", "cached")
@@ -125,10 +133,10 @@ class AutoReset(Wrapper):
     def step(self, state, action):
         if self.starts == "cached":
             key, start = state.info["reset_key"], state.info["next_start"]
-            nstate = self.env.step(state, action)
+            nstate = self.env.step(_cleared(state), action)
         else:
             key, sub = jax.random.split(state.info["reset_key"])
-            nstate = self.env.step(state, action)
+            nstate = self.env.step(_cleared(state), action)
             start = _start_of(self.env.reset(sub))
         done = nstate.done > 0
         pick = lambda s, n: jax.tree_util.tree_map(lambda a, b: jnp.where(done, a, b), s, n)

@@ -265,3 +265,40 @@ def test_fresh_starts_have_no_cache_and_unknown_starts_are_rejected():
         env.refresh(s)
     with pytest.raises(ValueError, match="starts: got 'segment'; allowed: fresh, cached"):
         AutoReset(envs.make("pitfall"), starts="segment")
+
+
+class _LeavesDone:
+    """A task whose step never writes `done` (like Brax's halfcheetah): it returns the state it was
+    given with a new position, so whatever `done` it was handed comes back."""
+    observation_size = action_size = 1
+    episode_length = 1000
+
+    @property
+    def unwrapped(self):
+        return self
+
+    def reset(self, key):
+        from envs.base import State
+        zero = jnp.zeros((), jnp.float32)
+        return State(pipeline_state=jnp.zeros(1), obs=jnp.zeros(1), reward=zero, done=zero, metrics={}, info={})
+
+    def step(self, state, action):
+        pos = state.pipeline_state + action
+        return state.replace(pipeline_state=pos, obs=pos, reward=jnp.sum(action).astype(jnp.float32))
+
+
+@pytest.mark.parametrize("starts", ["fresh", "cached"])
+def test_a_task_that_leaves_done_alone_ends_only_at_the_time_limit(starts):
+    env = AutoReset(TimeLimit(_LeavesDone(), 3), starts=starts)
+    step = jax.jit(env.step)
+    s = env.reset(jax.random.PRNGKey(0))
+    dones, truncs = [], []
+    for _ in range(9):
+        s = step(s, jnp.ones(1))
+        dones.append(float(s.done))
+        truncs.append(float(s.info["truncation"]))
+    ends = [t + 1 for t, d in enumerate(dones) if d]
+    assert ends == [3, 6, 9], ends  # the defect gave [3, 4, 5, 6, 7, 8, 9]
+    assert truncs == dones
+    np.testing.assert_array_equal(np.asarray(s.info["final_obs"]), [3.0])  # three moves of +1
+    np.testing.assert_array_equal(np.asarray(s.obs), [0.0])  # the restart
