@@ -6,7 +6,7 @@ STAMP   := $(VENV)/.installed
 PYTEST_ARGS ?=
 
 TASK     ?= hopper
-PROTOCOL ?= fast
+PROTOCOL ?= gpu
 RUNS     ?= runs
 # JAX's persistent compilation cache for the training targets: a resumed or rerun preset loads its
 # compiled programs instead of compiling them again (2026-12-14, 2-core CPU, a 4-segment toy run:
@@ -15,7 +15,7 @@ XLA_CACHE ?= $(RUNS)/.xla-cache
 TRAIN    := JAX_COMPILATION_CACHE_DIR=$(XLA_CACHE) JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=2 $(BIN)/nfsac train --quiet
 
 .PHONY: help install test demo toy figures bench bench-flows bench-update bench-gpu clean \
-        mujoco mujoco-core _preset sparse pybullet ablation table-mujoco table-sparse table-pybullet table-ablation tables curves
+        mujoco mujoco-core brax-sac _preset sparse pybullet ablation table-mujoco table-sparse table-pybullet table-ablation tables curves
 
 help:
 	@echo "make install       create .venv and install nfsac-jax with [dev,bench] (pinned, requirements.lock)"
@@ -26,8 +26,9 @@ help:
 	@echo "make bench         all CPU benchmarks (JSON on stdout)"
 	@echo "make bench-flows   flows forward+log-det timings (JSON)"
 	@echo "make bench-update  one SAC-NF update vs one Gaussian SAC update (JSON)"
-	@echo "make mujoco   TASK=hopper PROTOCOL=fast    SAC, SAC-NF and TD3 on one MuJoCo-table task (runs/mujoco/)"
-	@echo "make mujoco-core JOBS=1 PROTOCOL=fast  SAC and SAC-NF on hopper, walker2d, ant, halfcheetah, JOBS processes at once"
+	@echo "make mujoco   TASK=hopper PROTOCOL=gpu     SAC, SAC-NF and TD3 on one MuJoCo-table task (runs/mujoco/)"
+	@echo "make brax-sac TASK=hopper BRAX_SEEDS=3  Brax's SAC trainer on the task, as a run folder (runs/mujoco/)"
+	@echo "make mujoco-core JOBS=1 PROTOCOL=gpu  SAC and SAC-NF on hopper, walker2d, ant, halfcheetah, JOBS processes at once"
 	@echo "make sparse   TASK=sparse_humanoid         SAC, SAC-NF and TD3 on a sparse task (runs/sparse/)"
 	@echo "make pybullet TASK=pybullet_flagrun        Gaussian, radial, planar, IAF on a PyBullet analog (runs/pybullet/)"
 	@echo "make ablation TASK=hopper                  SAC-NF conditional vs average base (runs/ablation/)"
@@ -101,6 +102,13 @@ mujoco-core: $(STAMP)
 
 _preset:
 	$(call run_preset,$(GROUP),$(TASK),$(AGENT))
+
+# Brax's own SAC trainer on our MJX task at the protocol's settings, seeds one after another, written
+# as our run folder (runs/mujoco/TASK-brax_sac-PROTOCOL), so `make table-mujoco` shows it as "Brax SAC".
+BRAX_SEEDS ?= 3
+brax-sac: $(STAMP)
+	$(BIN)/nfsac brax-sac --task $(TASK) --protocol $(PROTOCOL) --seeds $(BRAX_SEEDS) \
+	  --out $(RUNS)/mujoco/$(TASK)-brax_sac-$(PROTOCOL) --resume
 
 sparse: $(STAMP)
 	$(call run_preset,sparse,$(TASK),sac)

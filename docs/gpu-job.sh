@@ -17,6 +17,9 @@
 #   train SECS    start the core-table queue in the background (TASKS, JOBS), then monitor
 #   one SECS      start one `nfsac train --quiet $ARGS` in the background, then monitor, e.g.
 #                 ARGS="--preset halfcheetah-sacnf-fast --autotune --steps 501760 --out /tmp/runs/hc-auto/halfcheetah-sacnf-fast"
+#   par SECS      start every line of $PAR (each an `nfsac ...` argument list, e.g. "train --preset
+#                 hopper-sac-gpu --out /tmp/runs/mujoco/hopper-sac-gpu") as its own background process,
+#                 each with 0.9/lines of the GPU memory, then monitor
 #   monitor SECS  report progress until SECS are nearly used, pack results into $OUT; once the
 #                 queue is done and >300 s are left, run the cmdbuf rows
 #   cmdbuf SECS   1-seed SAC bench rows: fresh vs segment resets (CB0_EXTRA), then the same row under
@@ -39,13 +42,13 @@ progress() {
   done
   nvidia-smi --query-gpu=utilization.gpu,memory.used --format=csv,noheader
 }
-queue_running() { pgrep -f "mujoco-core" >/dev/null || pgrep -f "nfsac_jax train" >/dev/null; }
+queue_running() { pgrep -f "mujoco-core" >/dev/null || pgrep -f "nfsac_jax (train|brax-sac)" >/dev/null; }
 monitor() {
   while [ $(left) -gt 40 ]; do
     sleep 30; echo "--- $(date +%T) left $(left)s"; progress
     queue_running || { echo "queue finished"; break; }
   done
-  tail -20 $L/train.log
+  tail -20 $L/train.log 2>/dev/null; for f in $L/par_*.log; do [ -f $f ] && { echo "== $f"; tail -5 $f; }; done
   if ! queue_running && [ $(left) -gt 300 ]; then cmdbuf; fi
   pack
 }
@@ -71,6 +74,14 @@ case $mode in
     setsid nohup env JAX_COMPILATION_CACHE_DIR=$R/.xla-cache JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=2 \
       python3 -m nfsac_jax train --quiet $ARGS > $L/train.log 2>&1 < /dev/null &
     sleep 5; monitor ;;
+  par)
+    n=$(printf '%s\n' "$PAR" | sed '/^$/d' | wc -l); frac=$(awk "BEGIN{printf \"%.3f\", 0.9/$n}"); i=0
+    printf '%s\n' "$PAR" | sed '/^$/d' | while read -r line; do
+      i=$((i+1)); echo "start $i/$n: nfsac $line"
+      XLA_PYTHON_CLIENT_MEM_FRACTION=$frac JAX_COMPILATION_CACHE_DIR=$R/.xla-cache JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=2 \
+        setsid nohup python3 -m nfsac_jax $line > $L/par_$i.log 2>&1 < /dev/null &
+    done
+    sleep 5; monitor ;;
   monitor) monitor ;;
   cmdbuf) cmdbuf; pack ;;
   bench64)
@@ -81,5 +92,5 @@ case $mode in
     timeout $(( secs - 20 )) python3 -m nfsac_jax bench gpu --env-counts "" --parts-seeds 1,64 --seeds 1,64 --nf-seeds "" \
       --rejax-seeds 64 --precision highest --eval-modes overlap --brax-steps 0 --out $R/parts64 > $L/parts64.log 2>&1
     echo "rc $?"; tail -40 $L/parts64.log; pack ;;
-  *) echo "job.sh: unknown mode $mode; allowed: train one monitor cmdbuf bench64 parts64" >&2; exit 2 ;;
+  *) echo "job.sh: unknown mode $mode; allowed: train one par monitor cmdbuf bench64 parts64" >&2; exit 2 ;;
 esac

@@ -1,4 +1,4 @@
-"""The two protocols every MuJoCo-family preset comes in, and the per-algorithm settings.
+"""The three protocols every MuJoCo-family preset comes in, and the per-algorithm settings.
 
 paper: 1 environment, 1 update per step, 10,000 uniform random start steps, 1M steps (3M for rllab
        humanoid), evaluation every 10,000 steps with 10 deterministic episodes, 5 seeds.
@@ -12,7 +12,12 @@ fast:  128 environments per seed, 16 updates per iteration (update-to-data ratio
        cost as long as 1,000 training iterations (128,000 environment steps at ~15 ms each with 16
        updates): ~90% of the wall time on halfcheetah, whose episodes last. The same evaluations as
        eval_mode "end" (tests/test_eval_overlap.py); the speed-up on the GPU is not measured yet.
-Both write a full checkpoint (replay included) every ~100,000 steps and at the end.
+gpu:   the update-to-data-1 protocol of the paper's tables on a GPU: 64 environments per seed, 64
+       updates per iteration with batch 256 (the paper's), i.e. one update of 256 samples per
+       environment step as in the paper, CleanRL and SB3 (fast: 1/8 update of 512); everything else
+       as fast (5 vmapped seeds, 10,240 start steps, evaluation every 10,240 steps with 10 episodes,
+       overlapped). Measured cost: docs/BENCHMARKS.md.
+All write a full checkpoint (replay included) every ~100,000 steps and at the end.
 """
 
 PROTOCOLS = {
@@ -20,6 +25,8 @@ PROTOCOLS = {
                   eval_episodes=10, seeds=5, checkpoint_every=100_000),
     "fast": dict(num_envs=128, updates_per_iter=16, batch_size=512, start_steps=10_240, eval_every=10_240,
                  eval_episodes=10, seeds=5, checkpoint_every=102_400, eval_mode="overlap"),
+    "gpu": dict(num_envs=64, updates_per_iter=64, batch_size=256, start_steps=10_240, eval_every=10_240,
+                eval_episodes=10, seeds=5, checkpoint_every=102_400, eval_mode="overlap"),
 }
 
 # Shared by every agent (paper + public SAC-NF code defaults).

@@ -4,6 +4,7 @@
     nfsac figure four_goals|pitfall|curves RUN_DIR...      the paper's figures from run folders
     nfsac table  mujoco|sparse|pybullet|ablation [ROOT]   the paper's tables from run folders
     nfsac analyse RUN_DIR                                 policy-shape analysis (gap statistic, moments, KL)
+    nfsac brax-sac --task T --seeds N --out DIR           Brax's SAC on our task, as our run folder
     nfsac bench  flows|update                             benchmarks, JSON on stdout
 
 Exit codes: 0 success; 2 bad input (one line on stderr naming the field, before any compile);
@@ -124,8 +125,11 @@ def build_parser() -> argparse.ArgumentParser:
     tab = sub.add_parser("table", help="collect run folders into one of the paper's tables (Markdown + CSV)")
     tab.add_argument("name", help="mujoco | sparse | pybullet | ablation")
     tab.add_argument("roots", nargs="*", default=["runs"], help="folders to scan for runs (default: runs)")
-    tab.add_argument("--protocol", default="fast", help="fast | paper")
+    tab.add_argument("--protocol", default="gpu", help="gpu | fast | paper")
     tab.add_argument("--out", help="folder for table_NAME.md / .csv (default: the first root)")
+    peer = sub.add_parser("brax-sac", help="Brax's SAC trainer on our task, written as our run folder "
+                          "(`nfsac brax-sac --help`)", add_help=False)
+    peer.add_argument("rest", nargs=argparse.REMAINDER)
     bench = sub.add_parser("bench", help="benchmarks (JSON on stdout)")
     bench.add_argument("name", help="flows | update")
     bench.add_argument("rest", nargs=argparse.REMAINDER)
@@ -229,6 +233,11 @@ def _cmd_figure(args) -> int:
 
 
 def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["brax-sac"]:  # its own parser: argparse's REMAINDER drops a leading --flag
+        from nfsac_jax.peers.brax_sac import main as brax_sac_main
+
+        return brax_sac_main(argv[1:])
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command == "train":

@@ -22,6 +22,8 @@ def _label(run_dir: str) -> str:
     kind = "SAC" if cfg["policy"] == "gaussian" else f"SAC-NF ({cfg['flows']} {cfg['policy']})"
     if cfg.get("algo") == "td3":
         kind = "TD3"
+    if cfg.get("trainer") == "brax":  # nfsac brax-sac: Brax's own SAC trainer
+        kind = "Brax SAC"
     return kind
 
 

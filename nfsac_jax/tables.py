@@ -13,7 +13,8 @@ import os
 
 # table -> (module of experiments with the rows, columns (agent, header), parameter-ratio pair)
 TABLES = {
-    "mujoco": ("experiments.mujoco", [("sac", "SAC"), ("sacnf", "SAC-NF"), ("td3", "TD3")], ("sacnf", "sac")),
+    "mujoco": ("experiments.mujoco", [("sac", "SAC"), ("sacnf", "SAC-NF"), ("td3", "TD3"), ("brax_sac", "Brax SAC")],
+               ("sacnf", "sac")),
     "sparse": ("experiments.sparse", [("sac", "SAC"), ("sacnf", "SAC-NF"), ("td3", "TD3")], ("sacnf", "sac")),
     "pybullet": ("experiments.pybullet_analog",
                  [("gaussian", "Gaussian"), ("radial", "Radial"), ("planar", "Planar"), ("iaf", "IAF")], None),
@@ -88,8 +89,10 @@ def build(table: str, roots, protocol: str = "fast") -> tuple[str, str, list[dic
     """(markdown, csv, records) for one table; missing cells are '-'."""
     if table not in TABLES:
         raise ValueError(f"table: unknown table {table!r}; allowed: {', '.join(TABLES)}")
-    if protocol not in ("fast", "paper"):
-        raise ValueError(f"protocol: got {protocol!r}; allowed: fast, paper")
+    from experiments._protocols import PROTOCOLS
+
+    if protocol not in PROTOCOLS:
+        raise ValueError(f"protocol: got {protocol!r}; allowed: {', '.join(PROTOCOLS)}")
     runs = find_runs(roots)
     _, columns, ratio = TABLES[table]
     records = []

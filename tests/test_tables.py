@@ -32,13 +32,13 @@ def test_mujoco_table_cells_and_param_ratio(tmp_path):
     fake_run(root, "hopper-sacnf-fast", [3500.0, 3600.0], 3_861)
     md, text, records = build("mujoco", [root], "fast")
     row = [line for line in md.splitlines() if line.startswith("| hopper")][0]
-    assert row == "| hopper | 3100 +- 100 | 3550 +- 50 | - | 0.05 |"
-    assert "| ant | - | - | - | - |" in md
+    assert row == "| hopper | 3100 +- 100 | 3550 +- 50 | - | - | 0.05 |"
+    assert "| ant | - | - | - | - | - |" in md
     rec = [r for r in records if r["task"] == "hopper"][0]
     assert rec["SAC-NF_mean"] == 3550.0 and rec["param_ratio"] == pytest.approx(3861 / 70406)
     assert text.splitlines()[0].startswith("task,")
     md_paper, _, _ = build("mujoco", [root], "paper")
-    assert "| hopper | - | - | - | - |" in md_paper
+    assert "| hopper | - | - | - | - | - |" in md_paper
 
 
 def test_table_command_and_curves_figure(tmp_path, capsys):
@@ -65,13 +65,13 @@ def test_unfinished_run_is_read_from_metrics_and_marked(tmp_path):
         f.write("1,")  # ... and a line cut short when the process was killed
     md, _, records = build("mujoco", [root], "fast")
     row = [line for line in md.splitlines() if line.startswith("| walker2d")][0]
-    assert row == "| walker2d | - | 900 +- 100 (unfinished: 92k steps, evaluated to 82k) | - | - |"
+    assert row == "| walker2d | - | 900 +- 100 (unfinished: 92k steps, evaluated to 82k) | - | - | - |"
     rec = [r for r in records if r["task"] == "walker2d"][0]
     assert rec["SAC-NF_finished"] is False and rec["SAC-NF_steps"] == 92160
     # a finished folder of the same preset wins over the unfinished one
     fake_run(os.path.join(root, "later"), "walker2d-sacnf-fast", [500.0, 700.0], 3_861)
     md, _, _ = build("mujoco", [root], "fast")
-    assert "| walker2d | - | 600 +- 100 | - | - |" in md
+    assert "| walker2d | - | 600 +- 100 | - | - | - |" in md
 
 
 def test_unfinished_run_without_an_evaluation_yet(tmp_path):
@@ -81,7 +81,7 @@ def test_unfinished_run_without_an_evaluation_yet(tmp_path):
     with open(os.path.join(d, "metrics.csv"), "w") as f:  # overlap mode, first segments: no evaluation
         f.write("seed,env_steps,eval_return,eval_env_steps\n0,10240,,\n1,10240,,\n")
     md, _, _ = build("mujoco", [root], "fast")
-    assert "| ant | - (unfinished: 10k steps, no evaluation yet) | - | - | - |" in md
+    assert "| ant | - (unfinished: 10k steps, no evaluation yet) | - | - | - | - |" in md
 
 
 def test_curves_draw_runs_still_training(tmp_path, capsys):
@@ -151,7 +151,7 @@ def test_rebuild_runs_from_archived_csv_feeds_the_table(tmp_path):
     assert summary["wall_s"] == 12.5 and summary["policy_params"] == 70_406
     assert json.load(open(os.path.join(folder, "config.json")))["preset"] == "hopper-sac-fast"
     md, _, _ = build("mujoco", [str(out)], "fast")
-    assert "| hopper | 230 +- 141 | - | - | - |" in md
+    assert "| hopper | 230 +- 141 | - | - | - | - |" in md
     before = open(os.path.join(folder, "summary.json")).read()
     assert rebuild_runs.main([str(out), str(csv_path)]) == 2  # never overwrites a folder
     assert open(os.path.join(folder, "summary.json")).read() == before

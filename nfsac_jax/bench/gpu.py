@@ -203,16 +203,9 @@ def brax_sac(env_name, args):
     import brax.envs
     from brax.training.agents.sac import train as brax_train
 
-    if not hasattr(jax, "device_put_replicated"):  # removed from jax's namespace in 0.10
-        from jax._src import api as _api
+    from nfsac_jax.peers.brax_sac import patch_jax
 
-        if hasattr(_api, "device_put_replicated"):
-            jax.device_put_replicated = _api.device_put_replicated
-        else:  # same semantics: stack copies on the (local) devices along a new leading axis
-            def _replicated(x, devices):
-                return jax.tree_util.tree_map(lambda a: jax.device_put_sharded([a] * len(devices), devices), x)
-
-            jax.device_put_replicated = _replicated
+    patch_jax()
     env = brax.envs.get_environment(env_name, backend="mjx")
     marks = []
     t_start = time.perf_counter()

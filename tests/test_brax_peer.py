@@ -1,0 +1,101 @@
+"""Brax's own SAC trainer as a learning peer (nfsac_jax.peers.brax_sac): its evaluations land in a run
+folder of ours that `nfsac table mujoco` reads as the "Brax SAC" column.
+
+The trainer is Brax's real `sac.train`. On this CPU it takes minutes to compile on an MJX task, so the
+training test runs it on Brax's tiny `fast` environment (same code path, other physics); the MJX
+tasks are trained by it on the GPU (docs/RESULTS.md). The settings test reads our real presets.
+"""
+import json
+import os
+
+import pytest
+
+from nfsac_jax.cli import main
+from nfsac_jax.peers import brax_sac
+from nfsac_jax.tables import build
+
+
+def test_settings_follow_our_sac_preset_and_refuse_bad_input():
+    cfg = brax_sac.settings("hopper", "gpu", 3, None)
+    assert cfg["preset"] == "hopper-brax_sac-gpu" and cfg["trainer"] == "brax"
+    assert (cfg["num_envs"], cfg["updates_per_iter"], cfg["batch_size"]) == (64, 64, 256)
+    assert (cfg["start_steps"], cfg["steps"], cfg["eval_every"], cfg["eval_episodes"]) == (10_240, 1_003_520, 10_240, 10)
+    assert cfg["num_evals"] == 1_003_520 // 10_240 + 1
+    assert (cfg["lr"], cfg["gamma"], cfg["tau"], cfg["buffer_size"]) == (3e-4, 0.99, 0.005, 1_000_000)
+    assert any("target entropy" in d for d in cfg["differences"])
+    with pytest.raises(ValueError, match="task: got 'pitfall'; allowed: ant"):
+        brax_sac.settings("pitfall", "gpu", 3, None)
+    with pytest.raises(ValueError, match="protocol: got 'slow'; allowed: fast, gpu, paper"):
+        brax_sac.settings("hopper", "slow", 3, None)
+    with pytest.raises(ValueError, match="seeds: must be an integer >= 1"):
+        brax_sac.settings("hopper", "gpu", 0, None)
+    with pytest.raises(ValueError, match="steps: must be an integer >= "):
+        brax_sac.settings("hopper", "gpu", 1, 100)
+
+
+def test_cli_bad_input_exits_2_and_touches_nothing(tmp_path, capsys):
+    keep = tmp_path / "old"
+    keep.mkdir()
+    (keep / "metrics.csv").write_text("precious")
+    assert main(["brax-sac", "--task", "hopper", "--out", str(keep)]) == 2
+    assert "out:" in capsys.readouterr().err
+    assert (keep / "metrics.csv").read_text() == "precious"
+    assert main(["brax-sac", "--task", "nope", "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert "task: got 'nope'" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "x").exists()
+
+
+def _tiny(seeds):
+    import brax.envs
+
+    cfg = brax_sac.settings("hopper", "gpu", seeds, None)
+    cfg.update(num_envs=4, updates_per_iter=2, batch_size=16, start_steps=16, steps=16 + 4 * 4 * 2,
+               eval_every=16, eval_episodes=2, num_evals=3, buffer_size=1000, episode_length=20)
+    return cfg, brax.envs.get_environment("fast")
+
+
+@pytest.mark.slow  # three compiles of Brax's trainer (~70 s on the 2-core CPU)
+def test_brax_sac_trains_into_a_run_folder_that_the_table_reads(tmp_path):
+    cfg, env = _tiny(seeds=2)
+    out = str(tmp_path / "mujoco" / "hopper-brax_sac-gpu")
+    summary = brax_sac.run(cfg, out, progress=False, environment=env)
+    for name in ("config.json", "metrics.csv", "summary.json"):
+        assert os.path.isfile(os.path.join(out, name))
+    from nfsac_jax.plots import read_metrics
+
+    rows = read_metrics(out)
+    assert sorted(rows) == [0, 1]
+    for seed_rows in rows.values():
+        steps = [int(r["env_steps"]) for r in seed_rows]
+        assert len(steps) == cfg["num_evals"] and steps[0] == 0 and steps[-1] >= cfg["steps"]
+        assert all(r["eval_env_steps"] == r["env_steps"] for r in seed_rows)
+    per_seed = summary["per_seed_max_eval_return"]
+    assert per_seed == [max(r["eval_return"] for r in rows[s]) for s in (0, 1)]
+    assert all(r["eval_return"] == r["eval_return"] for v in rows.values() for r in v)  # no NaN
+    md, _, records = build("mujoco", [str(tmp_path)], "gpu")
+    assert "Brax SAC" in md.splitlines()[0]
+    hopper = next(r for r in records if r["task"] == "hopper")
+    assert hopper["Brax SAC_mean"] == pytest.approx(summary["max_eval_return_mean"]) and hopper["Brax SAC_finished"]
+
+    # resume keeps the finished seeds (nothing retrained: their rows, wall times included, unchanged)
+    before = open(os.path.join(out, "metrics.csv")).read()
+    brax_sac.run(cfg, out, resume=True, progress=False, environment=env)
+    assert open(os.path.join(out, "metrics.csv")).read() == before
+    with pytest.raises(ValueError, match="not empty"):
+        brax_sac.run(cfg, out, progress=False, environment=env)
+
+    # a part trained in another process (Brax seed 2) merges with the 2-seed run into one run folder
+    part, _ = _tiny(seeds=1)
+    part["first_seed"] = 2
+    other = str(tmp_path / "part2")
+    brax_sac.run(part, other, progress=False, environment=env)
+    merged = str(tmp_path / "merged")
+    s = brax_sac.merge(merged, [out, other])
+    cfg_merged = json.load(open(os.path.join(merged, "config.json")))
+    assert cfg_merged["seeds"] == 3 and cfg_merged["brax_seeds"] == [0, 1, 2]
+    assert sorted(read_metrics(merged)) == [0, 1, 2]
+    single = json.load(open(os.path.join(other, "summary.json")))["per_seed_max_eval_return"]
+    assert s["per_seed_max_eval_return"] == pytest.approx(per_seed + single)
+    with pytest.raises(ValueError, match="seeds repeat"):
+        brax_sac.merge(str(tmp_path / "again"), [out, out])
