@@ -16,7 +16,10 @@ Everything numerical is written in JAX, traces under ``jax.jit`` and works on le
 Conventions
 -----------
 Sample arrays have shape ``[..., n, d]``: leading axes index states, ``n`` indexes samples (actions)
-and ``d`` action dimensions. Moments use the biased (population, ``1/n``) estimators unless
+and ``d`` action dimensions. A 1-D sample ``[n]`` is one dimension (as in ``scipy.stats``); per-dimension
+results then drop the ``d`` axis. Integer samples are converted to float32; bool, complex, empty or
+scalar inputs are refused with a one-line ``ValueError`` naming the argument (checked on static
+shapes and dtypes, so every function still traces under ``jax.jit``). Moments use the biased (population, ``1/n``) estimators unless
 ``bias=False`` is asked for, matching ``scipy.stats.skew`` / ``scipy.stats.kurtosis`` defaults.
 """
 
@@ -30,6 +33,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import lax
+
+from nfsac_jax import _checks
 
 __all__ = [
     "count_params",
@@ -53,17 +58,50 @@ _LOG_FLOOR = 1e-30  # W_k floor before the log (W_k = 0 when every point is its 
 # --------------------------------------------------------------------------------------------------
 def count_params(params: Any) -> int:
     """Total number of scalars in a pytree of arrays (Python scalars count as one)."""
+    for leaf in jax.tree_util.tree_leaves(params):
+        if isinstance(leaf, (str, bytes)):
+            raise ValueError(f"params: expected a pytree of arrays, found a leaf {_checks.describe(leaf)}")
     return int(sum(int(np.prod(np.shape(leaf), dtype=np.int64)) for leaf in jax.tree_util.tree_leaves(params)))
 
 
 # --------------------------------------------------------------------------------------------------
 # k-means (fixed max-k centroid array with masking, so one compiled function serves every k)
 # --------------------------------------------------------------------------------------------------
-def _as_float(x: Any) -> jax.Array:
-    x = jnp.asarray(x)
-    if not jnp.issubdtype(x.dtype, jnp.floating):
-        x = x.astype(jnp.float32)
-    return x
+def _as_float(x: Any, name: str = "x") -> jax.Array:
+    return _checks.as_float(x, name)
+
+
+_SAMPLE_SHAPE = "[n] (one dimension) or [..., n, d]"
+
+
+def _sample(x: Any, name: str = "x", shape: str = _SAMPLE_SHAPE) -> tuple[jax.Array, bool]:
+    """(x as a float array [..., n, d], whether it came 1-D) with n, d >= 1; [n] becomes [n, 1]."""
+    x = _as_float(x, name)
+    if x.ndim == 0:
+        raise ValueError(f"{name}: expected a sample of shape {shape}, got a scalar")
+    one_d = x.ndim == 1
+    if one_d:
+        x = x[:, None]
+    if x.shape[-2] < 1 or x.shape[-1] < 1:
+        raise ValueError(f"{name}: expected a sample of shape {shape} with n >= 1 samples and d >= 1 "
+                         f"dimensions, got shape {tuple(x.shape[:-1]) if one_d else tuple(x.shape)}")
+    return x, one_d
+
+
+def _check_ks(ks: Any, n: int, name: str = "ks") -> tuple[int, ...]:
+    msg = f"{name}: expected strictly increasing cluster counts in [1, n={n}] (n = samples per state)"
+    if isinstance(ks, (str, bytes)):
+        raise ValueError(f"{msg}, got {ks!r}")
+    try:
+        ks = tuple(ks)
+    except TypeError:
+        raise ValueError(f"{msg}, got {ks!r}") from None
+    for k in ks:
+        _checks.check_int(k, f"{name} entries")
+    ks = tuple(int(k) for k in ks)
+    if not ks or ks[0] < 1 or any(b <= a for a, b in zip(ks, ks[1:])) or ks[-1] > n:
+        raise ValueError(f"{msg}, got {ks}")
+    return ks
 
 
 def _uniform(key: jax.Array, shape: tuple, dtype) -> jax.Array:
@@ -137,11 +175,26 @@ def kmeans_wk(x: jax.Array, k: Any, key: jax.Array, *, k_max: int | None = None,
 
     k-means++ seeding, ``n_iter`` Lloyd iterations under ``lax.fori_loop``, ``n_restarts`` restarts.
     ``k`` may be a traced integer when ``k_max`` (static, >= k) is given: centroids live in a
-    [k_max, d] array and those with index >= k are masked out.
+    [k_max, d] array and those with index >= k are masked out. A 1-D ``x`` [n] is one dimension.
     """
+    x, _ = _sample(x, "x", "[n, d] (or [n], one dimension; for many states use gap_statistic)")
+    if x.ndim != 2:
+        raise ValueError(f"x: expected a sample of shape [n, d] (or [n]), got shape {tuple(x.shape)}; "
+                         "for many states use gap_statistic")
+    n = x.shape[0]
     if k_max is None:
-        k_max = int(k)
-    return _kmeans_wk_jit(_as_float(x), k, key, k_max=int(k_max), n_iter=int(n_iter), n_restarts=int(n_restarts))
+        k = k_max = _checks.check_int(k, "k", 1, n)
+    else:
+        k_max = _checks.check_int(k_max, "k_max", 1, n)
+        if isinstance(k, jax.core.Tracer):  # traced k: only its static shape and dtype can be checked
+            if not (k.ndim == 0 and jnp.issubdtype(k.dtype, jnp.integer)):
+                raise ValueError(f"k: expected an integer (scalar) in [1, k_max={k_max}], got {_checks.describe(k)}")
+        else:
+            k = _checks.check_int(k, "k", 1, k_max)
+    n_iter = _checks.check_int(n_iter, "n_iter", 0)
+    n_restarts = _checks.check_int(n_restarts, "n_restarts", 1)
+    _checks.check_key(key)
+    return _kmeans_wk_jit(x, k, key, k_max=k_max, n_iter=n_iter, n_restarts=n_restarts)
 
 
 @functools.partial(jax.jit, static_argnames=("k_max", "n_iter", "n_restarts"))
@@ -219,12 +272,18 @@ def _gap_many_jit(xs, keys, *, ks, n_refs, n_iter, n_restarts, reference, batch_
     return lax.map(f, (xs, keys), batch_size=batch_size)
 
 
+def _gap_options(n_refs, n_iter, n_restarts, reference) -> dict:
+    return dict(n_refs=_checks.check_int(n_refs, "n_refs", 1), n_iter=_checks.check_int(n_iter, "n_iter", 0),
+                n_restarts=_checks.check_int(n_restarts, "n_restarts", 1),
+                reference=_checks.check_choice(reference, "reference", ("uniform", "pca")))
+
+
 def gap_statistic(x: Any, ks: Sequence[int] = range(1, 11), key: jax.Array | None = None,
                   n_refs: int = 10, n_iter: int = 25, *, n_restarts: int = 3, reference: str = "uniform",
                   batch_size: int = 8) -> dict:
     """Gap statistic (Tibshirani, Walther & Hastie 2001) of k-means on ``x``.
 
-    x: [n, d] or batched [..., n, d] (one batch element per state).
+    x: [n, d] or batched [..., n, d] (one batch element per state); [n] is one dimension.
     ks: strictly increasing cluster counts (>= 1, <= n). key: PRNG key (default PRNGKey(0)); for
     batched input state i (row-major over the leading axes) uses ``jax.random.split(key, S)[i]``,
     so a batched call equals per-state calls with those keys.
@@ -241,19 +300,12 @@ def gap_statistic(x: Any, ks: Sequence[int] = range(1, 11), key: jax.Array | Non
     ``log_wk_ref`` (mean_b log W*_kb), both [..., K]. Batched input is processed with ``lax.map``
     in vmapped chunks of ``batch_size`` states, so memory stays bounded.
     """
-    ks = tuple(int(k) for k in ks)
-    x = _as_float(x)
-    if x.ndim < 2:
-        raise ValueError(f"x must be [..., n, d], got shape {x.shape}")
-    n = x.shape[-2]
-    if not ks or ks[0] < 1 or any(b <= a for a, b in zip(ks, ks[1:])) or ks[-1] > n:
-        raise ValueError(f"ks must be strictly increasing in [1, n={n}], got {ks}")
-    if n_refs < 1:
-        raise ValueError("n_refs must be >= 1")
-    if key is None:
-        key = jax.random.PRNGKey(0)
-    static = dict(ks=ks, n_refs=int(n_refs), n_iter=int(n_iter), n_restarts=int(n_restarts),
-                  reference=reference)
+    x, _ = _sample(x)
+    ks = _check_ks(ks, x.shape[-2])
+    static = _gap_options(n_refs, n_iter, n_restarts, reference)
+    batch_size = _checks.check_int(batch_size, "batch_size", 1)
+    key = jax.random.PRNGKey(0) if key is None else _checks.check_key(key)
+    static["ks"] = ks
     if x.ndim == 2:
         gap, s, best, log_wk, log_ref = _gap_one_jit(x, key, **static)
         best_k = best if isinstance(best, jax.core.Tracer) else int(best)
@@ -282,10 +334,18 @@ def gap_differences(result: dict) -> dict:
     Returns ``{"k": ks, "diff": [..., K] (gap(k) - gap(1) for every k)}`` plus ``"k1_k2"`` =
     gap(2) - gap(1) and ``"k1_k10"`` = gap(10) - gap(1) when those k were computed.
     """
-    ks = [int(k) for k in np.asarray(result["k"])]
+    if not isinstance(result, dict) or "k" not in result or "gap" not in result:
+        raise ValueError(f"result: expected a gap_statistic output (a dict with 'k' and 'gap'), got "
+                         f"{_checks.describe(result) if not isinstance(result, dict) else 'keys ' + str(sorted(result))}")
+    k_arr = np.asarray(result["k"])
+    if k_arr.ndim != 1 or not jnp.issubdtype(k_arr.dtype, jnp.integer):
+        raise ValueError(f"result['k']: expected a 1-D integer array of cluster counts, got {_checks.describe(k_arr)}")
+    ks = [int(k) for k in k_arr]
     if 1 not in ks:
-        raise ValueError("gap differences need k = 1 among the computed ks")
-    gap = jnp.asarray(result["gap"])
+        raise ValueError(f"result['k']: gap differences need k = 1 among the computed ks, got {ks}")
+    gap = _as_float(result["gap"], "result['gap']")
+    if gap.ndim < 1 or gap.shape[-1] != len(ks):
+        raise ValueError(f"result['gap']: expected shape [..., {len(ks)}] (one gap per k), got {list(gap.shape)}")
     i1 = ks.index(1)
     diff = gap - gap[..., i1:i1 + 1]
     out = {"k": np.asarray(ks), "diff": diff}
@@ -299,8 +359,8 @@ def gap_differences(result: dict) -> dict:
 # Moments
 # --------------------------------------------------------------------------------------------------
 def _central_moments(x: jax.Array):
-    """Per-dimension central moments over the sample axis (-2): (m2, m3, m4, scale2, n)."""
-    x = _as_float(x)
+    """Per-dimension central moments over the sample axis (-2) of a checked x [..., n, d]:
+    (m2, m3, m4, scale2, n)."""
     mu = jnp.mean(x, axis=-2, keepdims=True)
     dx = x - mu
     dx2 = dx * dx
@@ -318,40 +378,44 @@ def _degenerate(m2, scale2):
 
 
 def skewness(x: Any, bias: bool = True) -> jax.Array:
-    """Per-dimension skewness over the sample axis: x [..., n, d] -> [..., d].
+    """Per-dimension skewness over the sample axis: x [..., n, d] -> [..., d]; x [n] -> a scalar.
 
     g1 = m3 / m2^{3/2} (biased, scipy.stats.skew default); ``bias=False`` gives the adjusted
     Fisher-Pearson G1 = g1 sqrt(n (n-1)) / (n-2). Constant dimensions give 0.
     """
+    x, one_d = _sample(x)
+    bias = _checks.check_bool(bias, "bias")
     m2, m3, _, scale2, n = _central_moments(x)
     bad = _degenerate(m2, scale2)
     g1 = jnp.where(bad, 0.0, m3 / jnp.where(bad, 1.0, m2) ** 1.5)
     if not bias:
         if n < 3:
-            raise ValueError("unbiased skewness needs n >= 3")
+            raise ValueError(f"x: unbiased skewness (bias=False) needs n >= 3 samples, got {n}")
         g1 = g1 * math.sqrt(n * (n - 1)) / (n - 2)
-    return g1
+    return g1[..., 0] if one_d else g1
 
 
 def excess_kurtosis(x: Any, bias: bool = True) -> jax.Array:
-    """Per-dimension excess kurtosis over the sample axis: x [..., n, d] -> [..., d].
+    """Per-dimension excess kurtosis over the sample axis: x [..., n, d] -> [..., d]; x [n] -> a scalar.
 
     g2 = m4 / m2^2 - 3 (biased, scipy.stats.kurtosis default); ``bias=False`` gives
     G2 = ((n+1) g2 + 6) (n-1) / ((n-2)(n-3)). 0 for a Gaussian, -1.2 for a uniform, -> -2 for a
     symmetric two-spike mixture. Constant dimensions give 0.
     """
+    x, one_d = _sample(x)
+    bias = _checks.check_bool(bias, "bias")
     m2, _, m4, scale2, n = _central_moments(x)
     bad = _degenerate(m2, scale2)
     g2 = jnp.where(bad, 0.0, m4 / jnp.where(bad, 1.0, m2) ** 2 - 3.0)
     if not bias:
         if n < 4:
-            raise ValueError("unbiased excess kurtosis needs n >= 4")
+            raise ValueError(f"x: unbiased excess kurtosis (bias=False) needs n >= 4 samples, got {n}")
         g2 = jnp.where(bad, 0.0, ((n + 1) * g2 + 6.0) * (n - 1) / ((n - 2) * (n - 3)))
-    return g2
+    return g2[..., 0] if one_d else g2
 
 
 def shape_moments(x: Any, bias: bool = True) -> dict:
-    """Skewness and excess kurtosis of x [..., n, d].
+    """Skewness and excess kurtosis of x [..., n, d] (or [n], one dimension).
 
     Returns ``skewness`` and ``excess_kurtosis`` per state and dimension ([..., d]) and the paper's
     averaged figures ``mean_skewness`` / ``mean_excess_kurtosis`` (mean over dimensions and over
@@ -369,7 +433,7 @@ def shape_moments(x: Any, bias: bool = True) -> dict:
 def kl_to_standard_normal(samples: Any, log_probs: Any, eps: float = 1e-6) -> jax.Array:
     """Monte-Carlo KL(pi' || N(0, I)) of the standardised policy, per state.
 
-    samples: [..., n, d] actions a ~ pi(.|s); log_probs: [..., n] exact log pi(a|s).
+    samples: [..., n, d] actions a ~ pi(.|s) ([n]: one dimension); log_probs: [..., n] exact log pi(a|s).
     Each state's samples are standardised with their sample moments, a' = (a - mean) / std
     (per dimension, std with 1/n, floored at ``eps``); the density of a' is
     log pi'(a') = log pi(a) + sum_j log std_j, and
@@ -377,10 +441,17 @@ def kl_to_standard_normal(samples: Any, log_probs: Any, eps: float = 1e-6) -> ja
     (>= 0 in expectation; 0 iff pi is Gaussian with a diagonal covariance). Since the a' have unit
     sample variance this equals H(N(0, diag std^2)) - H_MC(pi).
     """
-    a = _as_float(samples)
+    a, one_d = _sample(samples, "samples")
+    _checks.check_numeric(log_probs, "log_probs")
     lp = jnp.asarray(log_probs, a.dtype)
     if lp.shape != a.shape[:-1]:
-        raise ValueError(f"log_probs shape {lp.shape} must be samples.shape[:-1] = {a.shape[:-1]}")
+        want = a.shape[:-1] if not one_d else a.shape[:1]
+        raise ValueError(f"log_probs: expected shape {tuple(want)} (one log-density per sample: "
+                         f"samples.shape{'' if one_d else '[:-1]'}), got {tuple(lp.shape)}")
+    if not isinstance(eps, jax.Array):
+        _checks.check_number(eps, "eps", "a number > 0")
+        if not eps > 0:
+            raise ValueError(f"eps: expected a number > 0, got {eps!r}")
     d = a.shape[-1]
     mean = jnp.mean(a, axis=-2, keepdims=True)
     std = jnp.sqrt(jnp.mean((a - mean) ** 2, axis=-2, keepdims=True))
@@ -441,11 +512,36 @@ def policy_shape_report(sample_fn: Callable[[Any, jax.Array, int], tuple], state
       kl_to_standard_normal_std (sd over states); n_gap_states, n_gap_actions, n_kl_states,
       n_kl_samples: the sizes actually used.
     """
-    ks = tuple(int(k) for k in ks)
+    if not callable(sample_fn):
+        raise ValueError(f"sample_fn: expected a function (states, key, n) -> (actions, log_probs), "
+                         f"got {_checks.describe(sample_fn)}")
     leaves = jax.tree_util.tree_leaves(states)
     if not leaves:
-        raise ValueError("states is empty")
+        raise ValueError("states: expected an array (or pytree of arrays) with a leading axis of states, got none")
+    lead = {tuple(np.shape(leaf))[:1] for leaf in leaves}
+    if () in lead or len(lead) != 1 or lead == {(0,)}:
+        raise ValueError(f"states: expected arrays with the same leading axis of N >= 1 states, got shapes "
+                         f"{[list(np.shape(leaf)) for leaf in leaves][:4]}")
     n_total = int(np.shape(leaves[0])[0])
+    _checks.check_key(key)
+    sizes = {name: _checks.check_int(v, name, 1) for name, v in (
+        ("n_gap_states", n_gap_states), ("n_gap_actions", n_gap_actions), ("n_kl_states", n_kl_states),
+        ("n_kl_samples", n_kl_samples), ("gap_chunk", gap_chunk), ("kl_chunk", kl_chunk))}
+    n_gap_actions, n_kl_samples = sizes["n_gap_actions"], sizes["n_kl_samples"]
+    ks = _check_ks(ks, n_gap_actions, "ks")
+    gap_opts = _gap_options(n_refs, n_iter, n_restarts, reference)
+
+    def sampled(out, m, n, what):
+        """Check what sample_fn returned: (actions [m, n, d], log_probs [m, n])."""
+        ok = isinstance(out, (tuple, list)) and len(out) == 2
+        a_shape = tuple(np.shape(out[0])) if ok else ()
+        ok = ok and len(a_shape) == 3 and a_shape[:2] == (m, n) and tuple(np.shape(out[1])) == (m, n)
+        if not ok:
+            got = (f"shapes {[list(np.shape(o)) for o in out]}" if isinstance(out, (tuple, list))
+                   else _checks.describe(out))
+            raise ValueError(f"sample_fn: expected (actions [{m}, {n}, d], log_probs [{m}, {n}]) for {m} states "
+                             f"and n={n} ({what}), got {got}")
+        return out
     k_gsel, k_ksel, k_gsamp, k_ksamp, k_gap = jax.random.split(key, 5)
 
     def pick(k, m):
@@ -458,14 +554,14 @@ def policy_shape_report(sample_fn: Callable[[Any, jax.Array, int], tuple], state
     out: dict[str, float] = {}
 
     # gap statistic + moments on the same samples
-    gap_idx, m_gap = pick(k_gsel, n_gap_states)
+    gap_idx, m_gap = pick(k_gsel, sizes["n_gap_states"])
     gaps, bests, sks, kus = [], [], [], []
-    size = max(1, min(int(gap_chunk), m_gap))
+    size = max(1, min(sizes["gap_chunk"], m_gap))
     for c, (idx, m) in enumerate(_chunks(gap_idx, size)):
-        actions, _ = sample_fn(take(idx), jax.random.fold_in(k_gsamp, c), int(n_gap_actions))
-        actions = _as_float(actions)
-        g = gap_statistic(actions, ks, key=jax.random.fold_in(k_gap, c), n_refs=n_refs, n_iter=n_iter,
-                          n_restarts=n_restarts, reference=reference, batch_size=min(8, size))
+        actions, _ = sampled(sample_fn(take(idx), jax.random.fold_in(k_gsamp, c), n_gap_actions),
+                             len(idx), n_gap_actions, "n_gap_actions")
+        actions = _as_float(actions, "sample_fn actions")
+        g = gap_statistic(actions, ks, key=jax.random.fold_in(k_gap, c), batch_size=min(8, size), **gap_opts)
         sk, ku = _moments_kernel(actions)
         gaps.append(np.asarray(g["gap"])[:m])
         bests.append(np.asarray(g["best_k"])[:m])
@@ -489,12 +585,13 @@ def policy_shape_report(sample_fn: Callable[[Any, jax.Array, int], tuple], state
     out["excess_kurtosis"] = float(ku.mean())
 
     # KL of the standardised policy to N(0, I)
-    kl_idx, m_kl = pick(k_ksel, n_kl_states)
+    kl_idx, m_kl = pick(k_ksel, sizes["n_kl_states"])
     kls = []
-    size = max(1, min(int(kl_chunk), m_kl))
+    size = max(1, min(sizes["kl_chunk"], m_kl))
     for c, (idx, m) in enumerate(_chunks(kl_idx, size)):
-        actions, log_probs = sample_fn(take(idx), jax.random.fold_in(k_ksamp, c), int(n_kl_samples))
-        kls.append(np.asarray(_kl_kernel(_as_float(actions), jnp.asarray(log_probs)))[:m])
+        actions, log_probs = sampled(sample_fn(take(idx), jax.random.fold_in(k_ksamp, c), n_kl_samples),
+                                     len(idx), n_kl_samples, "n_kl_samples")
+        kls.append(np.asarray(_kl_kernel(_as_float(actions, "sample_fn actions"), jnp.asarray(log_probs)))[:m])
     kl = np.concatenate(kls, 0).astype(np.float64)
     out["kl_to_standard_normal"] = float(kl.mean())
     out["kl_to_standard_normal_std"] = float(kl.std())
@@ -512,5 +609,9 @@ def policy_param_count(config, obs_size: int, act_size: int) -> int:
     from nfsac_jax.config import Config
     from nfsac_jax.policy import make_policy
 
+    if not isinstance(config, (Config, dict)):
+        raise ValueError(f"config: expected a Config or a dict of its fields, got {_checks.describe(config)}")
+    obs_size = _checks.check_int(obs_size, "obs_size", 1)
+    act_size = _checks.check_int(act_size, "act_size", 1)
     cfg = Config.from_dict(config) if isinstance(config, dict) else config
     return count_params(make_policy(cfg, act_size).init(jax.random.PRNGKey(0), obs_size))
