@@ -12,6 +12,8 @@ import distrax
 import jax.numpy as jnp
 import numpy as np
 
+from nfsac_jax import _checks
+
 KINDS = ("radial", "planar", "iaf")
 
 
@@ -56,6 +58,12 @@ def check_param_keys(kind: str, params: Any, required: tuple[str, ...], optional
                          f"expected keys: {', '.join(required + optional)}")
 
 
+def check_param_values(kind: str, params: Mapping[str, Any]) -> None:
+    """Every parameter is an integer or floating array (or a list of numbers)."""
+    for name, value in params.items():
+        _checks.check_numeric(value, f"{kind} params[{name!r}]")
+
+
 def check_param_shape(kind: str, params: Mapping[str, Any], name: str, expected: tuple[int, ...]) -> None:
     got = shape_of(params[name])
     if got != tuple(expected):
@@ -63,9 +71,24 @@ def check_param_shape(kind: str, params: Mapping[str, Any], name: str, expected:
 
 
 def check_input(kind: str, x: Any, dim: int, what: str = "x") -> None:
+    """x: [..., dim] of integers or floats (static shape and dtype only: free under jit)."""
+    _checks.check_numeric(x, f"{kind} {what}")
     shape = shape_of(x)
     if len(shape) < 1 or shape[-1] != dim:
         raise ValueError(f"{kind} {what}: expected shape [..., {dim}], got {list(shape)}")
+
+
+def check_init_args(kind: str, key: Any, scale: Any, dtype: Any):
+    """The arguments every flow's init shares: key, scale (a number), dtype (floating); returns the dtype."""
+    _checks.check_key(key, f"{kind} key")
+    _checks.check_number(scale, f"{kind} scale")
+    try:
+        dt = jnp.dtype(dtype)
+    except TypeError:
+        dt = None
+    if dt is None or not jnp.issubdtype(dt, jnp.floating):
+        raise ValueError(f"{kind} dtype: expected a floating dtype (float32, float64, ...), got {dtype!r}")
+    return dt
 
 
 def float_dtype(*xs: Any):

@@ -14,6 +14,8 @@ import distrax
 import jax
 import jax.numpy as jnp
 
+from nfsac_jax import _checks
+
 from ._common import KINDS, check_dim, check_input, check_kind, float_dtype, shape_of
 from ._registry import MODULES
 
@@ -59,6 +61,7 @@ def _check_kinds(kinds) -> tuple[str, ...]:
 
 def iaf_orders(kinds: Sequence[str]) -> list[str | None]:
     """Per position: 'natural' / 'reversed' for IAF layers (alternating), None for others."""
+    kinds = _check_kinds(kinds)
     out, j = [], 0
     for k in kinds:
         if k == "iaf":
@@ -74,6 +77,7 @@ def init_chain(kinds: Sequence[str], key, dim: int, **options) -> list:
     (e.g. cond_dim and hidden to IAF layers); an option no kind in the chain accepts is an error."""
     kinds = _check_kinds(kinds)
     check_dim(dim, minimum=2 if "iaf" in kinds else 1, kind="iaf" if "iaf" in kinds else "")
+    _checks.check_key(key)
     used = set()
     for k in set(kinds):
         used |= set(options) & set(MODULES[k].INIT_OPTIONS)

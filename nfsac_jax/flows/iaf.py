@@ -25,7 +25,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._common import check_dim, check_options, check_param_keys, float_dtype, shape_of, FlowBijector
+from nfsac_jax import _checks
+
+from ._common import (check_dim, check_init_args, check_input, check_options, check_param_keys, check_param_values,
+                      float_dtype, shape_of, FlowBijector)
 
 KIND = "iaf"
 INIT_OPTIONS = ("hidden", "cond_dim", "logit_bias", "scale", "dtype")
@@ -51,6 +54,8 @@ def init(key, dim: int, *, hidden=None, cond_dim: int = 0, logit_bias: float = 3
     hidden: widths of the hidden layers (default (4 * dim,)); cond_dim: size of the conditioning input.
     """
     dim = check_dim(dim, minimum=2, kind=KIND)
+    check_init_args(KIND, key, scale, dtype)
+    _checks.check_number(logit_bias, f"{KIND} logit_bias")
     hidden = _check_hidden((4 * dim,) if hidden is None else hidden)
     if isinstance(cond_dim, bool) or not isinstance(cond_dim, (int, np.integer)) or cond_dim < 0:
         raise ValueError(f"{KIND} cond_dim: expected an integer >= 0, got {cond_dim!r}")
@@ -89,6 +94,7 @@ def structure(params) -> tuple[int, tuple[int, ...], int]:
     has_ctx = any(k.startswith("c") for k in params)
     optional = tuple(f"c{l}" for l in range(n_layers))
     check_param_keys(KIND, params, required, optional)
+    check_param_values(KIND, params)
     if has_ctx:
         missing = [f"c{l}" for l in range(n_layers) if f"c{l}" not in params]
         if missing:
@@ -165,25 +171,25 @@ def _made(params, x, context, mk, dtype):
     h = x
     n_layers = len(mk)
     for l in range(n_layers):
-        w = params[f"w{l}"].astype(dtype) * jnp.asarray(mk[l], dtype)
-        h = h @ w + params[f"b{l}"].astype(dtype)
+        w = jnp.asarray(params[f"w{l}"], dtype) * jnp.asarray(mk[l], dtype)
+        h = h @ w + jnp.asarray(params[f"b{l}"], dtype)
         if context is not None:
-            h = h + context @ params[f"c{l}"].astype(dtype)
+            h = h + context @ jnp.asarray(params[f"c{l}"], dtype)
         if l < n_layers - 1:
             h = jax.nn.elu(h)
     return h[..., :dim], h[..., dim:]
 
 
-def _prepare(params, x, context, order):
+def _prepare(params, x, context, order, what="x"):
     dim, hidden, cond_dim = structure(params)
-    if shape_of(x)[-1:] != (dim,):
-        raise ValueError(f"{KIND} x: expected shape [..., {dim}], got {list(shape_of(x))}")
+    check_input(KIND, x, dim, what)
     if cond_dim and context is None:
         raise ValueError(f"{KIND} context: this IAF is conditioned (cond_dim={cond_dim}); pass context=[..., {cond_dim}]")
     if not cond_dim and context is not None:
         raise ValueError(f"{KIND} context: this IAF has no conditioning input (init with cond_dim > 0); got a context")
     dtype = float_dtype(x, params["w0"])
     if context is not None:
+        _checks.check_numeric(context, f"{KIND} context")
         cs = shape_of(context)
         if len(cs) < 1 or cs[-1] != cond_dim:
             raise ValueError(f"{KIND} context: expected shape [..., {cond_dim}], got {list(cs)}")
@@ -213,7 +219,7 @@ def forward(params, x, *, context=None, order=None):
 
 
 def inverse(params, y, *, context=None, order=None):
-    y, context, mk, dtype = _prepare(params, y, context, order)
+    y, context, mk, dtype = _prepare(params, y, context, order, "y")
     dim = y.shape[-1]
     shape = _batch_shape(y.shape, context)
     y = jnp.broadcast_to(y, shape)

@@ -17,8 +17,10 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from ._common import (check_dim, check_options, check_param_keys, check_param_shape, float_dtype,
-                      safe_log, shape_of, tiny, FlowBijector)
+from nfsac_jax import _checks
+
+from ._common import (check_dim, check_init_args, check_input, check_options, check_param_keys, check_param_shape,
+                      check_param_values, float_dtype, safe_log, shape_of, tiny, FlowBijector)
 
 KIND = "planar"
 KEYS = ("w", "u", "b")
@@ -30,6 +32,7 @@ _LOG_ROOT_E_MINUS_1 = 0.5413248546129181  # softplus^-1(1): m(x) = 0 there
 def init(key, dim: int, *, scale: float = 0.01, dtype=jnp.float32) -> dict:
     """Near-identity parameters: w ~ N(0, I/dim), u chosen so that u_hat ~ scale (m(w.u) ~ 0)."""
     dim = check_dim(dim, kind=KIND)
+    check_init_args(KIND, key, scale, dtype)
     k1, k2, k3 = jax.random.split(key, 3)
     w = jax.random.normal(k1, (dim,), dtype) / jnp.sqrt(jnp.asarray(dim, dtype))
     ww = jnp.maximum(jnp.sum(w * w), 1e-6)
@@ -40,6 +43,7 @@ def init(key, dim: int, *, scale: float = 0.01, dtype=jnp.float32) -> dict:
 
 def validate(params) -> int:
     check_param_keys(KIND, params, KEYS)
+    check_param_values(KIND, params)
     w_shape = shape_of(params["w"])
     if len(w_shape) != 1 or w_shape[0] < 1:
         raise ValueError(f"{KIND} params['w']: expected shape (dim,) with dim >= 1, got {w_shape}")
@@ -50,9 +54,9 @@ def validate(params) -> int:
 
 def _constants(params, dtype):
     """(w, u_hat, b, c = w.u_hat, 1 + c) with ||w|| = 0 guarded (then u_hat = u)."""
-    w = params["w"].astype(dtype)
-    u = params["u"].astype(dtype)
-    b = params["b"].astype(dtype)
+    w = jnp.asarray(params["w"], dtype)
+    u = jnp.asarray(params["u"], dtype)
+    b = jnp.asarray(params["b"], dtype)
     wu = jnp.sum(w * u)
     ww = jnp.sum(w * w)
     ok = ww > 1e-30 if dtype == jnp.float64 else ww > 1e-20
@@ -81,6 +85,8 @@ def _log_one_plus(c, onepc, sech2, th2):
 
 
 def forward(params, x):
+    """x: [..., dim] -> (y: [..., dim], logdet: [...])."""
+    check_input(KIND, x, validate(params), "x")
     dtype = float_dtype(x, params["w"])
     x = jnp.asarray(x, dtype)
     w, u_hat, b, c, onepc = _constants(params, dtype)
@@ -124,6 +130,8 @@ def _solve(a_y, c, onepc, steps: int):
 
 
 def inverse(params, y, *, steps: int = NEWTON_STEPS):
+    check_input(KIND, y, validate(params), "y")
+    steps = _checks.check_int(steps, "planar steps", 1)
     dtype = float_dtype(y, params["w"])
     y = jnp.asarray(y, dtype)
     w, u_hat, b, c, onepc = _constants(params, dtype)

@@ -15,8 +15,8 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from ._common import (check_dim, check_options, check_param_keys, check_param_shape, float_dtype,
-                      safe_log, safe_norm, shape_of, tiny, FlowBijector)
+from ._common import (check_dim, check_init_args, check_input, check_options, check_param_keys, check_param_shape,
+                      check_param_values, float_dtype, safe_log, safe_norm, shape_of, tiny, FlowBijector)
 
 KIND = "radial"
 KEYS = ("z0", "alpha_raw", "beta_raw")
@@ -26,6 +26,7 @@ INIT_OPTIONS = ("scale", "dtype")
 def init(key, dim: int, *, scale: float = 0.01, dtype=jnp.float32) -> dict:
     """Near-identity parameters: beta ~ 0.5 * scale * N(0, 1), z0 ~ scale * N(0, I), alpha ~ log 2."""
     dim = check_dim(dim, kind=KIND)
+    check_init_args(KIND, key, scale, dtype)
     k1, k2, k3 = jax.random.split(key, 3)
     alpha_raw = scale * jax.random.normal(k2, (), dtype)
     return {
@@ -38,6 +39,7 @@ def init(key, dim: int, *, scale: float = 0.01, dtype=jnp.float32) -> dict:
 def validate(params) -> int:
     """Check keys and static shapes; return dim."""
     check_param_keys(KIND, params, KEYS)
+    check_param_values(KIND, params)
     z0_shape = shape_of(params["z0"])
     if len(z0_shape) != 1 or z0_shape[0] < 1:
         raise ValueError(f"{KIND} params['z0']: expected shape (dim,) with dim >= 1, got {z0_shape}")
@@ -47,8 +49,8 @@ def validate(params) -> int:
 
 
 def _constants(params, dtype):
-    alpha = jax.nn.softplus(params["alpha_raw"].astype(dtype))
-    sb = jax.nn.softplus(params["beta_raw"].astype(dtype))  # alpha + beta >= 0
+    alpha = jax.nn.softplus(jnp.asarray(params["alpha_raw"], dtype))
+    sb = jax.nn.softplus(jnp.asarray(params["beta_raw"], dtype))  # alpha + beta >= 0
     return alpha, sb
 
 
@@ -71,9 +73,10 @@ def _log_det(alpha, sb, r, dim: int):
 
 def forward(params, x):
     """x: [..., dim] -> (y: [..., dim], logdet: [...])."""
+    check_input(KIND, x, validate(params), "x")
     dtype = float_dtype(x, params["z0"])
     x = jnp.asarray(x, dtype)
-    z0 = params["z0"].astype(dtype)
+    z0 = jnp.asarray(params["z0"], dtype)
     alpha, sb = _constants(params, dtype)
     diff = x - z0
     r = safe_norm(diff)
@@ -84,9 +87,10 @@ def forward(params, x):
 
 def inverse(params, y):
     """Closed form: rho = ||y - z0|| = r (sb + r) / (alpha + r), i.e. r^2 + (sb - rho) r - alpha rho = 0."""
+    check_input(KIND, y, validate(params), "y")
     dtype = float_dtype(y, params["z0"])
     y = jnp.asarray(y, dtype)
-    z0 = params["z0"].astype(dtype)
+    z0 = jnp.asarray(params["z0"], dtype)
     alpha, sb = _constants(params, dtype)
     yp = y - z0
     rho = safe_norm(yp)

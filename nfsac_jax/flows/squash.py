@@ -12,15 +12,48 @@ import math
 import distrax
 import jax
 import jax.numpy as jnp
+import numpy as np
+
+from nfsac_jax import _checks
 
 from ._common import float_dtype
 
 LOG2 = math.log(2.0)
 
 
+def _check_vector(x, name: str) -> None:
+    _checks.check_numeric(x, name)
+    if len(np.shape(x)) < 1:
+        raise ValueError(f"{name}: expected shape [..., d] (vectors), got a scalar")
+
+
+def _check_eps(eps) -> None:
+    if eps is not None and not 0 < _checks.check_number(eps, "eps", "None or a number in (0, 1)") < 1:
+        raise ValueError(f"eps: expected None or a number in (0, 1), got {eps!r}")
+
+
+def _check_affine(x, mean, scale, log_scale, what: str) -> None:
+    """Static checks of an affine call: numeric arrays whose shapes broadcast against x [..., d]."""
+    if (scale is None) == (log_scale is None):
+        raise ValueError("scale, log_scale: give exactly one of scale or log_scale")
+    _check_vector(x, f"affine {what}")
+    s_name, s = ("scale", scale) if scale is not None else ("log_scale", log_scale)
+    shapes = {}
+    for name, value in ((what, x), ("mean", mean), (s_name, s)):
+        _checks.check_numeric(value, f"affine {name}")
+        shapes[name] = tuple(np.shape(value))
+    try:
+        out = jnp.broadcast_shapes(*shapes.values())
+    except ValueError:
+        out = None
+    if out is None or out[-1:] != shapes[what][-1:]:
+        raise ValueError(f"affine mean, {s_name}: shapes {list(shapes['mean'])}, {list(shapes[s_name])} must "
+                         f"broadcast against {what} {list(shapes[what])} (last axis 1 or {shapes[what][-1]})")
+
+
 def _scale_terms(scale, log_scale, dtype):
     if (scale is None) == (log_scale is None):
-        raise ValueError("affine: give exactly one of scale or log_scale")
+        raise ValueError("scale, log_scale: give exactly one of scale or log_scale")
     if log_scale is not None:
         log_scale = jnp.asarray(log_scale, dtype)
         return jnp.exp(log_scale), log_scale
@@ -30,6 +63,7 @@ def _scale_terms(scale, log_scale, dtype):
 
 def affine_forward(x, mean, scale=None, log_scale=None):
     """y = mean + scale * x over the last axis; returns (y: [..., d], logdet: [...])."""
+    _check_affine(x, mean, scale, log_scale, "x")
     dtype = float_dtype(x, mean, scale if scale is not None else log_scale)
     x = jnp.asarray(x, dtype)
     s, ls = _scale_terms(scale, log_scale, dtype)
@@ -39,6 +73,8 @@ def affine_forward(x, mean, scale=None, log_scale=None):
 
 
 def affine_inverse(y, mean, scale=None, log_scale=None):
+    """x = (y - mean) / scale over the last axis; returns (x: [..., d], logdet: [...])."""
+    _check_affine(y, mean, scale, log_scale, "y")
     dtype = float_dtype(y, mean, scale if scale is not None else log_scale)
     y = jnp.asarray(y, dtype)
     s, ls = _scale_terms(scale, log_scale, dtype)
@@ -49,16 +85,22 @@ def affine_inverse(y, mean, scale=None, log_scale=None):
 
 def tanh_log_det_elementwise(x):
     """log(1 - tanh(x)^2), stable for every x."""
+    _checks.check_numeric(x, "x")
+    x = jnp.asarray(x, float_dtype(x))
     return 2.0 * (LOG2 - x - jax.nn.softplus(-2.0 * x))
 
 
 def tanh_forward(x):
     """(tanh(x), sum log(1 - tanh(x)^2)) over the last axis."""
+    _check_vector(x, "tanh x")
+    x = jnp.asarray(x, float_dtype(x))
     return jnp.tanh(x), jnp.sum(tanh_log_det_elementwise(x), axis=-1)
 
 
 def tanh_inverse(y, eps: float | None = None):
     """(atanh(clip(y)), -sum log(1 - tanh^2)) with y clipped to [-1 + eps, 1 - eps] (not for training)."""
+    _check_vector(y, "tanh y")
+    _check_eps(eps)
     y = jnp.asarray(y, float_dtype(y))
     eps = float(jnp.finfo(y.dtype).eps) if eps is None else eps
     x = jnp.arctanh(jnp.clip(y, -1.0 + eps, 1.0 - eps))
@@ -71,7 +113,7 @@ class DiagAffine(distrax.Bijector):
     def __init__(self, mean, scale=None, log_scale=None):
         super().__init__(event_ndims_in=1, event_ndims_out=1)
         if (scale is None) == (log_scale is None):
-            raise ValueError("affine: give exactly one of scale or log_scale")
+            raise ValueError("scale, log_scale: give exactly one of scale or log_scale")
         self._mean = mean
         self._scale = scale
         self._log_scale = log_scale
@@ -91,6 +133,7 @@ class TanhSquash(distrax.Bijector):
 
     def __init__(self, eps: float | None = None):
         super().__init__(event_ndims_in=1, event_ndims_out=1)
+        _check_eps(eps)
         self._eps = eps
 
     def forward_and_log_det(self, x):
