@@ -7,6 +7,7 @@ Modules are imported lazily: building a toy task never imports Brax or MuJoCo.
 from __future__ import annotations
 
 import importlib
+import inspect
 
 from envs.base import Env, State  # noqa: F401
 from envs.wrappers import AutoReset, TimeLimit  # noqa: F401
@@ -37,21 +38,36 @@ def names() -> tuple[str, ...]:
 
 
 def check_name(name: str) -> None:
-    if name not in _TASKS:
-        raise ValueError(f"env: unknown task {name!r}; known tasks: {', '.join(_TASKS)}")
+    if not isinstance(name, str) or name not in _TASKS:
+        raise ValueError(f"name: unknown task {name!r}; known tasks: {', '.join(_TASKS)}")
+
+
+def check_episode_length(value) -> int:
+    """An integer >= 1 (not a bool, float or string)."""
+    from nfsac_jax._checks import check_int
+
+    return check_int(value, "episode_length", 1)
 
 
 def make_task(name: str, **kwargs):
-    """The task itself, without the time limit."""
+    """The task itself, without the time limit. Unknown options raise ValueError naming them."""
     check_name(name)
     module, factory = _TASKS[name].split(":")
-    return getattr(importlib.import_module(module), factory)(**kwargs)
+    build = getattr(importlib.import_module(module), factory)
+    params = inspect.signature(build).parameters
+    if not any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
+        unknown = sorted(set(kwargs) - set(params))
+        if unknown:
+            raise ValueError(f"{unknown[0]}: unknown option of task {name!r}; allowed: {', '.join(params)}")
+    if "episode_length" in kwargs:
+        check_episode_length(kwargs["episode_length"])
+    return build(**kwargs)
 
 
 def make(name: str, episode_length: int | None = None, **kwargs):
-    """Build task `name`, time-limited to its own episode length (or `episode_length`)."""
+    """Build task `name`, time-limited to its own episode length (or `episode_length`, an int >= 1)."""
+    check_name(name)
+    if episode_length is not None:
+        episode_length = check_episode_length(episode_length)
     task = make_task(name, **kwargs)
-    length = task.episode_length if episode_length is None else int(episode_length)
-    if length < 1:
-        raise ValueError(f"episode_length: must be >= 1, got {length}")
-    return TimeLimit(task, length)
+    return TimeLimit(task, task.episode_length if episode_length is None else episode_length)

@@ -23,6 +23,26 @@ from envs.base import Env, State
 _F32 = jnp.float32
 
 
+def _check_options(numbers: dict, flags: dict, episode_length, pairs: dict = {}) -> None:
+    """One-line ValueErrors naming the option: numbers are real, flags bool, pairs two numbers."""
+    from nfsac_jax import _checks
+
+    for name, value in numbers.items():
+        _checks.check_number(value, name)
+    for name, value in flags.items():
+        _checks.check_bool(value, name)
+    for name, value in pairs.items():
+        try:
+            ok = len(value) == 2
+        except TypeError:
+            ok = False
+        if not ok:
+            raise ValueError(f"{name}: expected two numbers (x, y), got {value!r}")
+        for v in value:
+            _checks.check_number(v, name, "two numbers (x, y)")
+    _checks.check_int(episode_length, "episode_length", 1)
+
+
 def _clip_action(action: jax.Array) -> jax.Array:
     action = jnp.asarray(action, _F32)
     return jnp.clip(jnp.nan_to_num(action), -1.0, 1.0)
@@ -71,6 +91,9 @@ class FourGoals(Env):
     ):
         if reward not in ("distance", "gaussian"):
             raise ValueError(f"reward: expected 'distance' or 'gaussian', got {reward!r}")
+        _check_options(dict(goal_distance=goal_distance, max_step=max_step, bound=bound, start_noise=start_noise,
+                            reward_scale=reward_scale, goal_radius=goal_radius),
+                       dict(terminate_at_goal=terminate_at_goal, include_time=include_time), episode_length)
         if not (goal_distance > 0 and max_step > 0 and bound >= goal_distance):
             raise ValueError("FourGoals: need goal_distance > 0, max_step > 0, bound >= goal_distance")
         self.goal_distance = float(goal_distance)
@@ -203,6 +226,12 @@ class Pitfall(Env):
         terminate_in_pit: bool = True,
         normalize_obs: bool = False,
     ):
+        _check_options(dict(x_min=x_min, x_max=x_max, y_min=y_min, y_max=y_max, start_noise=start_noise,
+                            max_step=max_step, goal_x_max=goal_x_max, goal_reward=goal_reward,
+                            strip_x_min=strip_x_min, strip_reward=strip_reward, pit_half_width=pit_half_width,
+                            pit_half_height=pit_half_height, pit_reward=pit_reward),
+                       dict(terminate_in_pit=terminate_in_pit, normalize_obs=normalize_obs), episode_length,
+                       dict(start=start, pit_center=pit_center))
         if not (x_min < goal_x_max < pit_center[0] - pit_half_width
                 and pit_center[0] + pit_half_width < strip_x_min < x_max):
             raise ValueError("Pitfall: need x_min < goal_x_max < pit left edge and pit right edge < strip_x_min < x_max")
