@@ -31,7 +31,10 @@ def train(config=None, *, resume: bool = False, overwrite: bool = False, progres
 
 
 def load(run_dir: str, seed: int = 0):
-    """The trained policy of `seed` in `run_dir`: `agent.act(obs, key, deterministic=False)`."""
+    """The trained policy of `seed` in `run_dir`: `agent.act(obs, key, deterministic=False)`.
+
+    A missing folder or one that is not a run raises FileNotFoundError; a bad seed, or a bad
+    observation, key or flag given to `act`, a one-line ValueError naming the argument."""
     from nfsac_jax.runner import load as _load
 
     return _load(run_dir, seed)

@@ -30,6 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import serialization
 
+from nfsac_jax import _checks
 from nfsac_jax import checkpoint as ckpt
 from nfsac_jax.analysis import count_params
 from nfsac_jax.config import RESUMABLE_FIELDS, Config, ConfigError, replay_bytes, validate
@@ -347,42 +348,99 @@ def save_policy(out: str, policy_params) -> None:
 
 # ---------------------------------------------------------------- loading a trained agent
 class Agent:
-    """A trained policy of one seed. `act(obs, key, deterministic=False)` -> action in [-1, 1]."""
+    """A trained policy of one seed. `act(obs, key, deterministic=False)` -> action in [-1, 1].
+
+    Bad input (an observation of the wrong size or dtype, a batch of keys, a non-bool flag) raises
+    a one-line ValueError naming the argument, before anything compiles."""
 
     def __init__(self, program: Program, params):
         self.program, self.params, self.policy = program, params, program.policy
+        self.obs_size = int(program.obs_size)
         self._act = jax.jit(self.policy.act, static_argnums=3)
         self._rollout = jax.jit(program.rollout, static_argnums=(2, 3))  # compiled once per (n, mode)
 
     def act(self, obs, key=None, deterministic: bool = False):
+        """obs [..., obs_size] (floats, or ints converted to float32) -> actions [..., act_size]."""
+        deterministic = _checks.check_bool(deterministic, "deterministic")
         if key is None:
             if not deterministic:
                 raise ValueError("key: a PRNG key is needed unless deterministic=True")
             key = jax.random.PRNGKey(0)
-        return self._act(self.params, jnp.asarray(obs, jnp.float32), key, bool(deterministic))
+        else:
+            _checks.check_key(key)
+        _checks.check_numeric(obs, "obs")
+        shape = tuple(np.shape(obs))
+        if len(shape) < 1 or shape[-1] != self.obs_size:
+            raise ValueError(f"obs: expected shape [..., {self.obs_size}] (this run's observation size), "
+                             f"got {list(shape)}")
+        return self._act(self.params, jnp.asarray(obs, jnp.float32), key, deterministic)
 
     def rollout(self, key, n: int, deterministic: bool = False):
         """n episodes: obs [n, T+1, o], alive [n, T+1], rewards [n, T] (numpy)."""
-        return jax.device_get(self._rollout(self.params, key, n, bool(deterministic)))
+        _checks.check_key(key)
+        n = _checks.check_int(n, "n", 1)
+        deterministic = _checks.check_bool(deterministic, "deterministic")
+        return jax.device_get(self._rollout(self.params, key, n, deterministic))
+
+
+_NOT_A_RUN = "not a run folder (nfsac_jax.train(..., out=...) writes config.json and policy.msgpack)"
+
+
+def _run_config(run_dir) -> Config:
+    """The config of a run folder; FileNotFoundError / ValueError naming run_dir when it is not one."""
+    if isinstance(run_dir, bool) or not isinstance(run_dir, (str, os.PathLike)):
+        raise ValueError(f"run_dir: expected the path of a run folder (str or os.PathLike), got "
+                         f"{_checks.describe(run_dir)}")
+    run_dir = os.fspath(run_dir)
+    if not os.path.exists(run_dir):
+        raise FileNotFoundError(f"run_dir: {run_dir!r} does not exist")
+    if not os.path.isdir(run_dir):
+        raise FileNotFoundError(f"run_dir: {run_dir!r} is a file, {_NOT_A_RUN}")
+    for name in ("config.json", "policy.msgpack"):
+        if not os.path.isfile(os.path.join(run_dir, name)):
+            raise FileNotFoundError(f"run_dir: {run_dir!r} has no {name}: {_NOT_A_RUN}")
+    try:
+        with open(os.path.join(run_dir, "config.json")) as f:
+            saved = json.load(f)
+        if not isinstance(saved, dict):
+            raise ValueError(f"a JSON {type(saved).__name__}, not an object")
+        cfg = validate(Config.from_dict(saved))
+    except (ValueError, TypeError) as err:  # JSONDecodeError and ConfigError are ValueErrors
+        raise ValueError(f"run_dir: {run_dir!r} has a config.json that is not a run config "
+                         f"({str(err).splitlines()[0] if str(err) else type(err).__name__})") from None
+    return cfg
 
 
 def load_all(run_dir: str):
     """(Program, policy parameters of every seed, leaves with a leading seed axis) of a run folder."""
-    path = os.path.join(run_dir, "config.json")
-    if not os.path.isfile(path):
-        raise FileNotFoundError(f"run_dir: no config.json in {run_dir!r}")
-    with open(path) as f:
-        cfg = Config.from_dict(json.load(f))
+    cfg = _run_config(run_dir)
     program = Program(cfg)
     template = jax.vmap(lambda k: program.policy.init(k, program.obs_size))(seed_keys(cfg))
-    with open(os.path.join(run_dir, "policy.msgpack"), "rb") as f:
-        params = serialization.from_bytes(template, f.read())
+    with open(os.path.join(os.fspath(run_dir), "policy.msgpack"), "rb") as f:
+        data = f.read()
+    mismatch = None
+    try:
+        params = serialization.from_bytes(template, data)
+        t_leaves, t_def = jax.tree_util.tree_flatten(template)
+        p_leaves, p_def = jax.tree_util.tree_flatten(params)
+        if t_def != p_def:
+            mismatch = "another parameter layout"
+        else:
+            mismatch = next((f"shape {list(np.shape(p))} where the config gives {list(np.shape(t))}"
+                             for t, p in zip(t_leaves, p_leaves) if np.shape(t) != np.shape(p)), None)
+    except Exception as err:  # msgpack raises several kinds for damaged or mismatched files
+        mismatch = f"damaged or from another run: {type(err).__name__}"
+    if mismatch:
+        raise ValueError(f"run_dir: {os.fspath(run_dir)!r} has a policy.msgpack that does not match its "
+                         f"config.json ({mismatch})")
     return program, jax.tree_util.tree_map(jnp.asarray, params)
 
 
 def load(run_dir: str, seed: int = 0) -> Agent:
+    cfg = _run_config(run_dir)  # cheap checks first: no policy is built for a bad run_dir or seed
+    try:
+        seed = _checks.check_int(seed, "seed", 0, cfg.seeds - 1)
+    except ValueError as err:
+        raise ValueError(f"{err} (this run trained {cfg.seeds} seed{'s' if cfg.seeds != 1 else ''})") from None
     program, params = load_all(run_dir)
-    seeds = program.cfg.seeds
-    if not 0 <= seed < seeds:
-        raise ValueError(f"seed: must be in [0, {seeds - 1}] for this run, got {seed}")
     return Agent(program, jax.tree_util.tree_map(lambda x: x[seed], params))
