@@ -16,11 +16,14 @@ Everything numerical is written in JAX, traces under ``jax.jit`` and works on le
 Conventions
 -----------
 Sample arrays have shape ``[..., n, d]``: leading axes index states, ``n`` indexes samples (actions)
-and ``d`` action dimensions. A 1-D sample ``[n]`` is one dimension (as in ``scipy.stats``); per-dimension
-results then drop the ``d`` axis. Integer samples are converted to float32; bool, complex, empty or
-scalar inputs are refused with a one-line ``ValueError`` naming the argument (checked on static
-shapes and dtypes, so every function still traces under ``jax.jit``). Moments use the biased (population, ``1/n``) estimators unless
-``bias=False`` is asked for, matching ``scipy.stats.skew`` / ``scipy.stats.kurtosis`` defaults.
+and ``d`` action dimensions. A 1-D sample ``[n]`` is one dimension (as in ``scipy.stats``);
+per-dimension results then drop the ``d`` axis. Moments use the biased (population, ``1/n``)
+estimators unless ``bias=False`` is asked for, matching ``scipy.stats.skew`` /
+``scipy.stats.kurtosis`` defaults.
+
+Integer samples are converted to float32; bool, complex, empty or scalar inputs and bad options are
+refused with a one-line ``ValueError`` naming the argument. The checks read only static shapes and
+dtypes, so every function still traces under ``jax.jit`` and ``jax.vmap``.
 """
 
 from __future__ import annotations
