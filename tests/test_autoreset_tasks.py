@@ -7,8 +7,11 @@ program per task, B = 2 envs for T = 9 steps with a time limit of 3:
   env 0 starts normally: done exactly at steps 3, 6, 9, all truncations;
   env 1 starts in a terminal configuration where the task has a termination: done at step 1 (not a
   truncation), then a normal start, so truncations at steps 4 and 7.
-The stored `final_obs` of the first episode is checked against the same start stepped by the
-time-limited task alone, and every restart against a start state (steps counter 0).
+Every restart is checked against a start state (steps counter 0, an observation other than the
+stored `final_obs`). On the toy tasks and on hopper (termination and restart, cached starts) the
+stored `final_obs` of the first episode is also checked against the same start stepped by the
+time-limited task alone; that second scan is left out on the other MJX tasks, whose CPU cost is
+compilation (one MJX step body per scan).
 """
 from __future__ import annotations
 
@@ -59,6 +62,9 @@ def test_every_task_is_covered():
     assert set(TERMINAL) == set(envs.names())
 
 
+REFERENCE = ("four_goals", "pitfall", "hopper")
+
+
 def _program(name, starts):
     env = envs.AutoReset(envs.make(name, episode_length=LENGTH), starts=starts)
     plain = env.env  # TimeLimit(task): the same start stepped without restarts
@@ -79,6 +85,8 @@ def _program(name, starts):
             return s, (s.obs, s.reward)
 
         _, traj = jax.lax.scan(body, s0, actions)
+        if name not in REFERENCE:
+            return traj, None
         _, ref = jax.lax.scan(plain_body, s0, actions[:LENGTH])
         return traj, ref
 
@@ -92,7 +100,7 @@ def test_auto_reset_past_time_limit_and_termination(name):
     keys = jax.random.split(jax.random.PRNGKey(3), B)
     # random actions, so an episode's last observation differs from the start it restarts from
     actions = jax.random.uniform(jax.random.PRNGKey(4), (T, B, env.action_size), minval=-1.0, maxval=1.0)
-    (obs, done, trunc, final_obs, steps, reward), (ref_obs, ref_reward) = jax.device_get(run(keys, actions))
+    (obs, done, trunc, final_obs, steps, reward), ref = jax.device_get(run(keys, actions))
 
     has_term = TERMINAL[name] is not None
     ends0 = [3, 6, 9]
@@ -113,8 +121,9 @@ def test_auto_reset_past_time_limit_and_termination(name):
                 assert steps[t, i] == (t + 1) - max([e for e in ends if e <= t] + [0]), (name, i, t)
                 np.testing.assert_array_equal(obs[t, i], final_obs[t, i])
     # final_obs of the first episode is what the time-limited task alone reaches from the same start
-    first = {0: 3, 1: 1 if has_term else 3}
+    first = {0: 3, 1: 1 if has_term else 3} if ref is not None else {}
     for i, n in first.items():
+        ref_obs, ref_reward = ref
         np.testing.assert_allclose(final_obs[:n, i], ref_obs[:n, i], rtol=1e-5, atol=1e-5)
         np.testing.assert_allclose(reward[:n, i], ref_reward[:n, i], rtol=1e-5, atol=1e-5)
     assert np.isfinite(obs).all() and np.isfinite(final_obs).all() and np.isfinite(reward).all()
