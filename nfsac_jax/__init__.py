@@ -6,6 +6,12 @@
 """
 from __future__ import annotations
 
+import os
+
+# MuJoCo picks its OpenGL backend when it is first imported: off-screen EGL unless the user chose one
+# (MUJOCO_GL=glfw with a display, osmesa), so `nfsac render` works on machines without a display.
+os.environ.setdefault("MUJOCO_GL", "egl")
+
 __version__ = "0.1.0"
 
 

@@ -5,6 +5,8 @@
     nfsac table  mujoco|sparse|pybullet|ablation [ROOT]   the paper's tables from run folders
     nfsac analyse RUN_DIR                                 policy-shape analysis (gap statistic, moments, KL)
     nfsac brax-sac --task T --seeds N --out DIR           Brax's SAC on our task, as our run folder
+    nfsac render RUN_DIR [--seed N] [--out FILE.gif|.mp4]  a video of the run's policy
+    nfsac tensorboard RUN_DIR...                          TensorBoard event files from metrics.csv
     nfsac bench  flows|update                             benchmarks, JSON on stdout
 
 Exit codes: 0 success; 2 bad input (one line on stderr naming the field, before any compile);
@@ -130,6 +132,17 @@ def build_parser() -> argparse.ArgumentParser:
     peer = sub.add_parser("brax-sac", help="Brax's SAC trainer on our task, written as our run folder "
                           "(`nfsac brax-sac --help`)", add_help=False)
     peer.add_argument("rest", nargs=argparse.REMAINDER)
+    ren = sub.add_parser("render", help="a video of a run's policy (.gif, or .mp4 with ffmpeg)")
+    ren.add_argument("run", help="run folder")
+    ren.add_argument("--seed", type=int, default=0)
+    ren.add_argument("--episodes", type=int, default=1)
+    ren.add_argument("--steps", type=int, default=None, help="steps per episode at most (default: the task's length)")
+    ren.add_argument("--sample", action="store_true", help="the stochastic policy (default: deterministic)")
+    ren.add_argument("--size", default="320,240", help="width,height in pixels")
+    ren.add_argument("--fps", type=int, default=30)
+    ren.add_argument("--out", help="FILE.gif or FILE.mp4 (default: RUN/seed{N}.gif)")
+    tb = sub.add_parser("tensorboard", help="TensorBoard event files of a run's metrics.csv (RUN/tensorboard/)")
+    tb.add_argument("runs", nargs="+", help="run folders")
     bench = sub.add_parser("bench", help="benchmarks (JSON on stdout)")
     bench.add_argument("name", help="flows | update")
     bench.add_argument("rest", nargs=argparse.REMAINDER)
@@ -232,6 +245,38 @@ def _cmd_figure(args) -> int:
     return 0
 
 
+def _cmd_render(args) -> int:
+    from nfsac_jax.video import render_run
+
+    try:
+        w, h = (int(v) for v in args.size.split(","))
+    except ValueError:
+        return _bad(f"size: expected width,height in pixels, e.g. 320,240; got {args.size!r}")
+    if args.fps < 1:
+        return _bad(f"fps: must be an integer >= 1, got {args.fps}")
+    try:
+        res = render_run(args.run, out=args.out, seed=args.seed, episodes=args.episodes, steps=args.steps,
+                         sample=args.sample, size=(w, h), fps=args.fps)
+    except (ValueError, FileNotFoundError) as err:
+        return _bad(str(err))
+    print(f"{res['path']}: {res['frames']} frames, episode returns {[round(r, 2) for r in res['returns']]}")
+    return 0
+
+
+def _cmd_tensorboard(args) -> int:
+    import os
+
+    from nfsac_jax.tensorboard import write_run
+
+    for run in args.runs:
+        if not os.path.isfile(os.path.join(run, "metrics.csv")):
+            return _bad(f"runs: {run!r} is not a run folder (no metrics.csv)")
+    for run in args.runs:
+        for folder in write_run(run):
+            print(folder)
+    return 0
+
+
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv[:1] == ["brax-sac"]:  # its own parser: argparse's REMAINDER drops a leading --flag
@@ -248,6 +293,10 @@ def main(argv=None) -> int:
         return _cmd_table(args)
     if args.command == "figure":
         return _cmd_figure(args)
+    if args.command == "render":
+        return _cmd_render(args)
+    if args.command == "tensorboard":
+        return _cmd_tensorboard(args)
     if args.command == "bench":
         from nfsac_jax.bench import main as bench_main
 
