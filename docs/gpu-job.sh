@@ -20,6 +20,12 @@
 #   par SECS      start every line of $PAR (each an `nfsac ...` argument list, e.g. "train --preset
 #                 hopper-sac-gpu --out /tmp/runs/mujoco/hopper-sac-gpu") as its own background process,
 #                 each with 0.9/lines of the GPU memory, then monitor
+#                 The gpu-protocol hopper call (issue 17):
+#                   PAR="train --quiet --preset hopper-sac-gpu --out /tmp/runs/mujoco/hopper-sac-gpu
+#                   train --quiet --preset hopper-sacnf-gpu --out /tmp/runs/mujoco/hopper-sacnf-gpu
+#                   brax-sac --quiet --task hopper --seeds 1 --first-seed 0 --out /tmp/runs/brax/hopper-brax_sac-gpu-s0
+#                   (the same for --first-seed 1, 2)" bash job.sh par 570
+#                 then, here: nfsac brax-sac --merge S0 S1 S2 --out runs/mujoco/hopper-brax_sac-gpu
 #   monitor SECS  report progress until SECS are nearly used, pack results into $OUT; once the
 #                 queue is done and >300 s are left, run the cmdbuf rows
 #   cmdbuf SECS   1-seed SAC bench rows: fresh vs segment resets (CB0_EXTRA), then the same row under
