@@ -16,6 +16,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 from envs.base import Env, State  # noqa: F401
 from envs.wrappers import AutoReset, TimeLimit  # noqa: F401
+from envs import host  # noqa: F401  (names only: gymnasium is imported when a host env is built)
 
 # name -> "module:factory". A factory takes keyword options and returns an env with
 # reset/step/observation_size/action_size/episode_length.

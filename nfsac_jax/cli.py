@@ -162,6 +162,10 @@ def _cmd_train(args) -> int:
     except ConfigError as err:
         return _bad(str(err))
     from nfsac_jax.runner import NonFiniteError, run
+    from envs.host import is_host
+
+    if is_host(cfg.env):  # gym:/pybullet: tasks, stepped on the host (nfsac_jax/host_runner.py)
+        from nfsac_jax.host_runner import run
 
     try:  # run() checks the output folder and the memory before anything compiles
         result = run(cfg, resume=args.resume, overwrite=args.overwrite, progress=not args.quiet)

@@ -214,8 +214,17 @@ def validate(cfg: Config) -> Config:
     """Check every field; raise ConfigError naming the first bad one. Cheap: compiles nothing."""
     import envs
 
-    if cfg.env not in envs.names():
-        raise ConfigError("env", f"unknown task {cfg.env!r}; allowed: {', '.join(envs.names())}")
+    if envs.host.is_host(cfg.env):  # host-stepped gymnasium tasks (nfsac_jax/host_runner.py)
+        try:
+            envs.host.check_name(cfg.env)
+        except ValueError as err:
+            raise ConfigError("env", str(err)) from None
+        if cfg.eval_mode != "end" or cfg.train_resets != "fresh":
+            raise ConfigError("eval_mode" if cfg.eval_mode != "end" else "train_resets",
+                              "host tasks (gym:, pybullet:) support eval_mode end and train_resets fresh only")
+    elif cfg.env not in envs.names():
+        raise ConfigError("env", f"unknown task {cfg.env!r}; allowed: {', '.join(envs.names())}, "
+                          f"or a host task with a prefix {', '.join(envs.host.PREFIXES)} (e.g. gym:Hopper-v5)")
     _choice("algo", cfg.algo, ALGOS)
     _choice("policy", cfg.policy, POLICIES)
     _choice("base", cfg.base, BASES)

@@ -1,0 +1,120 @@
+"""Host-stepped tasks by name: `gym:Hopper-v5` (gymnasium's MuJoCo tasks) and
+`pybullet:HopperBulletEnv-v0` (pybullet-envs-gymnasium), stepped on the CPU by the host runner
+(nfsac_jax/host_runner.py), never inside a compiled scan.
+
+This module imports nothing heavy at import time: names are checked without gymnasium, which is
+imported only when an environment is built (`pip install nfsac-jax[host]`; PyBullet tasks also need
+`nfsac-jax[host-pybullet]`). The MJX and toy paths never import it beyond `is_host`.
+
+Episodes: gymnasium's own TimeLimit (the id's `max_episode_steps`, 1000 for every task here, or the
+config's episode_length) marks time-limit ends with `truncated`; the task's own ends with
+`terminated`. The host runner keeps a plain list of environments and resets one itself the step it
+ends, after reading the final observation (no vector env, so no autoreset mode is involved).
+"""
+from __future__ import annotations
+
+from typing import Optional
+
+import numpy as np
+
+GYM_IDS = tuple(f"{task}-{v}" for task in ("Hopper", "HalfCheetah", "Walker2d", "Ant", "Humanoid")
+                for v in ("v5", "v4"))
+PYBULLET_IDS = ("HopperBulletEnv-v0", "Walker2DBulletEnv-v0", "HalfCheetahBulletEnv-v0", "AntBulletEnv-v0",
+                "HumanoidBulletEnv-v0", "HumanoidFlagrunBulletEnv-v0", "HumanoidFlagrunHarderBulletEnv-v0")
+PREFIXES = {"gym:": GYM_IDS, "pybullet:": PYBULLET_IDS}
+INSTALL = {"gym:": "pip install 'nfsac-jax[host]'", "pybullet:": "pip install 'nfsac-jax[host,host-pybullet]'"}
+
+
+def is_host(name) -> bool:
+    """Whether `name` asks for a host task (a known prefix), known id or not."""
+    return isinstance(name, str) and any(name.startswith(p) for p in PREFIXES)
+
+
+def names() -> tuple[str, ...]:
+    return tuple(p + i for p, ids in PREFIXES.items() for i in ids)
+
+
+def split(name: str) -> tuple[str, str]:
+    """(prefix, id) of a host task; ValueError naming the allowed prefixes and known ids."""
+    for prefix, ids in PREFIXES.items():
+        if isinstance(name, str) and name.startswith(prefix):
+            task_id = name[len(prefix):]
+            if task_id not in ids:
+                raise ValueError(f"unknown {prefix[:-1]} task {name!r}; known ids after {prefix!r}: {', '.join(ids)}")
+            return prefix, task_id
+    raise ValueError(f"unknown host task {name!r}; allowed prefixes: {', '.join(PREFIXES)}")
+
+
+def check_name(name: str) -> None:
+    split(name)
+
+
+def _gymnasium(prefix: str):
+    try:
+        import gymnasium
+    except ImportError:
+        raise ImportError(f"host tasks need gymnasium: {INSTALL[prefix]}") from None
+    if prefix == "pybullet:":
+        try:
+            import pybullet_envs_gymnasium  # noqa: F401  (registers the *BulletEnv-v0 ids)
+        except ImportError:
+            raise ImportError(f"pybullet tasks need pybullet-envs-gymnasium: {INSTALL[prefix]}") from None
+    else:
+        try:
+            import mujoco  # noqa: F401
+            import imageio  # noqa: F401  (gymnasium.envs.mujoco imports it for rendering)
+        except ImportError:
+            raise ImportError(f"gym MuJoCo tasks need gymnasium's mujoco extra: {INSTALL[prefix]}") from None
+    return gymnasium
+
+
+def available(name: str) -> Optional[str]:
+    """None when `name` can be built here, else why not (one line)."""
+    try:
+        _gymnasium(split(name)[0])
+    except (ImportError, ValueError) as err:
+        return str(err)
+    return None
+
+
+class HostEnv:
+    """One gymnasium environment with actions in [-1, 1] (rescaled to the task's box) and float32
+    observations. `reset(seed)` -> obs; `step(action)` -> (obs, reward, terminated, truncated)."""
+
+    def __init__(self, name: str, episode_length: Optional[int] = None):
+        prefix, task_id = split(name)
+        gym = _gymnasium(prefix)
+        kwargs = {} if episode_length is None else {"max_episode_steps": int(episode_length)}
+        # disable_env_checker: the checker re-validates every step (slow; these tasks are known good)
+        self.env = gym.make(task_id, disable_env_checker=True, **kwargs)
+        space = self.env.action_space
+        self.low = np.asarray(space.low, np.float64)
+        self.high = np.asarray(space.high, np.float64)
+        self.observation_size = int(np.prod(self.env.observation_space.shape))
+        self.action_size = int(np.prod(space.shape))
+        self.episode_length = int(self.env.spec.max_episode_steps)
+
+    def reset(self, seed: Optional[int] = None) -> np.ndarray:
+        obs, _ = self.env.reset(seed=seed)
+        return np.asarray(obs, np.float32).reshape(-1)
+
+    def step(self, action):
+        a = np.clip(np.asarray(action, np.float64), -1.0, 1.0)
+        obs, reward, terminated, truncated, _ = self.env.step(self.low + 0.5 * (a + 1.0) * (self.high - self.low))
+        return np.asarray(obs, np.float32).reshape(-1), float(reward), bool(terminated), bool(truncated)
+
+    def close(self):
+        self.env.close()
+
+
+class Spec:
+    """Sizes of a host task, for `trainer.Program(cfg, env=Spec(...))`: the program builds its
+    networks from them and never steps this env (the host runner steps the HostEnvs)."""
+
+    def __init__(self, observation_size: int, action_size: int, episode_length: int):
+        self.observation_size, self.action_size, self.episode_length = observation_size, action_size, episode_length
+
+    def reset(self, key):  # pragma: no cover - never called by the host runner
+        raise RuntimeError("a host task is stepped by nfsac_jax.host_runner, not in a compiled program")
+
+    step = reset

@@ -1,0 +1,387 @@
+"""The host runner: host-stepped gymnasium tasks (`gym:Hopper-v5`, `pybullet:HopperBulletEnv-v0`)
+with the agent, networks, losses, replay and config of the compiled trainer.
+
+The paper's setting: MuJoCo tasks stepped on the CPU, 1 environment and 1 update per step. Per
+iteration the host steps seeds x num_envs environments (envs/host.py, a plain list) and makes ONE
+jitted call (`HostProgram.step`, vmapped over seeds) that
+    1. inserts the new transitions into the device-side replay (replay.py),
+    2. runs `updates_per_iter` gradient updates (`trainer.Program.update`, the compiled path's),
+    3. returns the next actions (uniform for the first `start_steps` env steps, then pi(.|s')),
+so an environment step costs one device round trip. Every `eval_every` steps: `eval_episodes`
+deterministic episodes per seed on separate host environments, the metrics row, a checkpoint.
+
+Transitions: `terminated` (the task ended) is stored as terminal; `truncated` (gymnasium's
+TimeLimit) is not, so the critic bootstraps there. The stored next observation is the one the step
+returned, read before the env is reset (the reset observation only starts the next episode).
+
+Run folder and exit codes as runner.py (same config.json, metrics.csv columns, summary.json,
+policy.msgpack, checkpoints/). Resume restores agent, replay, keys and counters exactly; the host
+environments cannot be checkpointed, so the episodes in flight restart (docs/RELIABILITY.md).
+"""
+from __future__ import annotations
+
+import functools
+import json
+import os
+import shutil
+import time
+from typing import Any, Optional
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+
+from envs import host as host_envs
+from nfsac_jax import checkpoint as ckpt
+from nfsac_jax import replay as replay_lib
+from nfsac_jax.analysis import count_params
+from nfsac_jax.config import Config, ConfigError, validate
+from nfsac_jax.runner import (NonFiniteError, Progress, Result, _csv_text, _nonfinite, _rows_from_metrics,
+                              atomic_write, check_memory, prepare_out, save_policy, summarize)
+from nfsac_jax.trainer import METRICS, WATCHED, Program, seed_keys
+
+
+@struct.dataclass
+class HostState:
+    params: dict
+    target: dict
+    opt_state: Any
+    replay: replay_lib.Replay
+    key: jax.Array
+    env_steps: jax.Array    # int32 []
+    updates: jax.Array      # int32 []
+    nonfinite: jax.Array    # int32 [len(WATCHED)], env step of the first non-finite value, -1 never
+    sums: jax.Array         # float32 [len(METRICS)]: this segment's metrics summed over ready iterations
+    ready_iters: jax.Array  # float32 []: iterations of this segment that updated
+
+
+class HostProgram:
+    """The jitted pieces of a host run for one config (per seed; vmap them)."""
+
+    def __init__(self, cfg: Config, observation_size: int, action_size: int, episode_length: int):
+        self.cfg = validate(cfg)
+        spec = host_envs.Spec(observation_size, action_size, episode_length)
+        self.program = Program(self.cfg, env=spec)  # policy, critics, optimiser, update: the compiled path's
+        self.obs_size, self.act_size = observation_size, action_size
+        self.policy = self.program.policy
+
+    def init(self, key) -> HostState:
+        cfg, p = self.cfg, self.program
+        # the same splits as Program.init: a seed starts from the compiled program's parameters
+        k_pi, k_q, k_v, _k_env, key = jax.random.split(key, 5)
+        params = {
+            "policy": p.policy.init(k_pi, self.obs_size),
+            "q": p.critics.init_q(k_q, self.obs_size, self.act_size),
+            "log_alpha": jnp.log(jnp.asarray(max(cfg.alpha, 1e-8), jnp.float32)),
+        }
+        if cfg.algo == "td3":
+            target = {"q": params["q"], "policy": params["policy"]}
+        elif cfg.critic == "v":
+            params["v"] = p.critics.init_v(k_v, self.obs_size)
+            target = {"v": params["v"]}
+        else:
+            target = {"q": params["q"]}
+        return HostState(
+            params=params, target=target, opt_state=p.tx.init(params),
+            replay=replay_lib.init(cfg.buffer_size, self.obs_size, self.act_size), key=key,
+            env_steps=jnp.zeros((), jnp.int32), updates=jnp.zeros((), jnp.int32),
+            nonfinite=jnp.full((len(WATCHED),), -1, jnp.int32),
+            sums=jnp.zeros((len(METRICS),), jnp.float32), ready_iters=jnp.zeros((), jnp.float32))
+
+    def _act(self, params, env_steps, obs, key):
+        k_act, k_rand = jax.random.split(key)
+        return jnp.where(
+            env_steps < self.cfg.start_steps,
+            jax.random.uniform(k_rand, (obs.shape[0], self.act_size), minval=-1.0, maxval=1.0),
+            self.program.explore(params, obs, k_act))
+
+    def first_action(self, state: HostState, obs):
+        """Actions for the first observations of a run (or of a resumed run)."""
+        key, k = jax.random.split(state.key)
+        return state.replace(key=key), self._act(state.params, state.env_steps, obs, k)
+
+    def step(self, state: HostState, trans: replay_lib.Transition, next_obs):
+        """Insert `trans` (leaves [num_envs, ...]), update, and act on `next_obs` (after resets)."""
+        cfg = self.cfg
+        key, k_upd, k_act = jax.random.split(state.key, 3)
+        replay = replay_lib.insert(state.replay, trans)
+        env_steps = state.env_steps + cfg.num_envs
+        ready = replay.size >= cfg.batch_size
+
+        def one_update(carry, k):  # as Program.iteration's update scan
+            params, target, opt_state, n_upd, nonfinite = carry
+            k_batch, k_loss = jax.random.split(k)
+            batch = replay_lib.sample(replay, k_batch, cfg.batch_size)
+            new = self.program.update(params, target, opt_state, n_upd, batch, k_loss)
+            pick = lambda a, b: jax.tree_util.tree_map(lambda x, y: jnp.where(ready, x, y), a, b)
+            params, target, opt_state = pick(new[:3], (params, target, opt_state))
+            m = new[3]
+            bad = jnp.stack([~jnp.isfinite(m[name]) for name in WATCHED]) & ready
+            nonfinite = jnp.where((nonfinite < 0) & bad, env_steps, nonfinite)
+            return (params, target, opt_state, n_upd + ready.astype(jnp.int32), nonfinite), m
+
+        carry = (state.params, state.target, state.opt_state, state.updates, state.nonfinite)
+        (params, target, opt_state, updates, nonfinite), m = jax.lax.scan(
+            one_update, carry, jax.random.split(k_upd, cfg.updates_per_iter))
+        metrics = jnp.stack([jnp.mean(m[name]) for name in METRICS])
+        sums = state.sums + jnp.where(ready, metrics, 0.0)
+        action = self._act(params, env_steps, next_obs, k_act)
+        new = HostState(params, target, opt_state, replay, key, env_steps, updates, nonfinite,
+                        sums, state.ready_iters + ready.astype(jnp.float32))
+        return new, action
+
+    def segment_end(self, state: HostState, analyse: bool):
+        """The segment's training metrics (and, when `analyse`, the shape KL); clears the sums."""
+        key, k_kl = jax.random.split(state.key)
+        denom = jnp.maximum(state.ready_iters, 1.0)
+        out = {name: state.sums[i] / denom for i, name in enumerate(METRICS)}
+        kl = (self.program.shape_kl(state.params["policy"], state.replay, k_kl) if analyse
+              else jnp.asarray(jnp.nan, jnp.float32))
+        out.update(env_steps=state.env_steps, updates=state.updates, nonfinite=state.nonfinite, kl_to_gaussian=kl,
+                   params_finite=jnp.all(jnp.stack([jnp.all(jnp.isfinite(x))
+                                                    for x in jax.tree_util.tree_leaves(state.params)])))
+        state = state.replace(key=key, sums=jnp.zeros_like(state.sums), ready_iters=jnp.zeros_like(state.ready_iters))
+        return state, out
+
+
+def _env_seed(*parts: int) -> int:
+    return int(np.random.SeedSequence([int(p) for p in parts]).generate_state(1)[0])
+
+
+class HostEnvs:
+    """seeds x n host environments, stepped one after another; each resets itself the step its
+    episode ends, after its final observation was read. Seed s's environments are seeded from
+    (config seed, s, env index, `epoch`): they do not depend on how many seeds run."""
+
+    def __init__(self, cfg: Config, n: int):
+        self.cfg, self.n = cfg, n
+        self.envs = [[host_envs.HostEnv(cfg.env, cfg.episode_length) for _ in range(n)] for _ in range(cfg.seeds)]
+        first = self.envs[0][0]
+        self.obs_size, self.act_size, self.episode_length = first.observation_size, first.action_size, first.episode_length
+        self.ep_return = np.zeros((cfg.seeds, n), np.float64)
+
+    def reset(self, epoch: int, stream: int = 0) -> np.ndarray:
+        obs = np.empty((self.cfg.seeds, self.n, self.obs_size), np.float32)
+        for s, row in enumerate(self.envs):
+            for i, env in enumerate(row):
+                obs[s, i] = env.reset(seed=_env_seed(self.cfg.seed, s, i, epoch, stream))
+        self.ep_return[:] = 0.0
+        return obs
+
+    def step(self, action: np.ndarray):
+        """-> (final obs, reward, terminal, next obs (reset where the episode ended), finished
+        returns per seed)."""
+        shape = (self.cfg.seeds, self.n)
+        final = np.empty(shape + (self.obs_size,), np.float32)
+        nxt = np.empty_like(final)
+        reward, terminal = np.zeros(shape, np.float32), np.zeros(shape, np.float32)
+        finished = [[] for _ in range(self.cfg.seeds)]
+        for s, row in enumerate(self.envs):
+            for i, env in enumerate(row):
+                obs, r, term, trunc = env.step(action[s, i])
+                final[s, i], reward[s, i], terminal[s, i] = obs, r, float(term)
+                self.ep_return[s, i] += r
+                if term or trunc:
+                    finished[s].append(self.ep_return[s, i])
+                    self.ep_return[s, i] = 0.0
+                    obs = env.reset()
+                nxt[s, i] = obs
+        return final, reward, terminal, nxt, finished
+
+    def close(self):
+        for row in self.envs:
+            for env in row:
+                env.close()
+
+
+def evaluate(eval_envs: HostEnvs, det_action, policy_params, index: int):
+    """eval_episodes deterministic episodes per seed, in parallel (the envs of one seed in one
+    batch): (mean returns [S], stds [S]). Episode e of evaluation `index` starts from the same
+    seed in every run."""
+    obs = eval_envs.reset(index, stream=1)
+    seeds, n = obs.shape[:2]
+    ret = np.zeros((seeds, n), np.float64)
+    alive = np.ones((seeds, n), bool)
+    for _ in range(eval_envs.episode_length):
+        if not alive.any():
+            break
+        action = np.asarray(det_action(policy_params, obs))
+        for s in range(seeds):
+            for i in range(n):
+                if alive[s, i]:
+                    o, r, term, trunc = eval_envs.envs[s][i].step(action[s, i])
+                    ret[s, i] += r
+                    obs[s, i] = o
+                    alive[s, i] = not (term or trunc)
+    return ret.mean(1), ret.std(1)
+
+
+class Compiled:
+    """The jitted, seed-vmapped functions of one HostProgram."""
+
+    def __init__(self, hp: HostProgram):
+        self.hp = hp
+        self.init = jax.jit(jax.vmap(hp.init))
+        self.first_action = jax.jit(jax.vmap(hp.first_action), donate_argnums=0)
+        self.step = jax.jit(jax.vmap(hp.step), donate_argnums=0)
+        ends = {a: jax.jit(jax.vmap(functools.partial(hp.segment_end, analyse=a)), donate_argnums=0) for a in (False, True)}
+        self.segment_end = lambda state, analyse: ends[bool(analyse)](state)
+        self.det_action = jax.jit(jax.vmap(hp.policy.deterministic_action))
+
+
+def _check_available(cfg: Config) -> None:
+    why = host_envs.available(cfg.env)
+    if why is not None:
+        raise ConfigError("env", why)
+
+
+def build(cfg: Config):
+    """(HostProgram, Compiled, training envs, evaluation envs) of a host config."""
+    cfg = validate(cfg)
+    _check_available(cfg)
+    train_envs = HostEnvs(cfg, cfg.num_envs)
+    eval_envs = HostEnvs(cfg, cfg.eval_episodes)
+    hp = HostProgram(cfg, train_envs.obs_size, train_envs.act_size, train_envs.episode_length)
+    return hp, Compiled(hp), train_envs, eval_envs
+
+
+def _transition(obs, action, reward, final, terminal):
+    return replay_lib.Transition(jnp.asarray(obs), jnp.asarray(action), jnp.asarray(reward),
+                                 jnp.asarray(final), jnp.asarray(terminal))
+
+
+def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bool = True, stream=None) -> Result:
+    """As runner.run, for a host task."""
+    cfg = validate(cfg)
+    if not host_envs.is_host(cfg.env):
+        raise ConfigError("env", f"the host runner trains host tasks ({', '.join(host_envs.PREFIXES)}), got {cfg.env!r}")
+    _check_available(cfg)
+    meta = prepare_out(cfg, resume, overwrite)
+    hp, fns, train_envs, eval_envs = build(cfg)
+    check_memory(cfg, hp.obs_size, hp.act_size)
+    jax.config.update("jax_default_matmul_precision", cfg.matmul_precision)
+
+    out, mngr = cfg.out, None
+    if out is not None:
+        if overwrite and not resume and os.path.isdir(out):
+            shutil.rmtree(out)
+        os.makedirs(out, exist_ok=True)
+        atomic_write(os.path.join(out, "config.json"), json.dumps(cfg.to_dict(), indent=2))
+        mngr = ckpt.manager(os.path.join(out, "checkpoints"), cfg.keep)
+
+    keys = seed_keys(cfg)
+    rows: list = []
+    wall_before = 0.0
+    if meta is not None:
+        try:
+            state, meta = ckpt.restore(os.path.join(out, "checkpoints"), jax.eval_shape(fns.init, keys))
+        except ckpt.CheckpointError as err:
+            raise ConfigError("resume", str(err)) from None
+        rows, wall_before = meta["rows"], float(meta["wall_s"])
+    else:
+        state = fns.init(keys)
+
+    t0 = time.perf_counter()
+    wall = lambda: wall_before + time.perf_counter() - t0
+    done_steps = int(np.asarray(state.env_steps)[0])
+    bar = Progress(cfg.steps, stream, progress)
+    last_ckpt = None
+    if mngr is not None and mngr.latest_step() is not None:
+        last_ckpt = os.path.join(out, "checkpoints", str(mngr.latest_step()))
+    ckpt_every = cfg.checkpoint_every or cfg.eval_every
+    timing = {"train_s": 0.0, "eval_s": 0.0}
+
+    # The episodes in flight are not in the checkpoint: a (resumed) run starts new ones, seeded by
+    # the step it starts at.
+    obs = train_envs.reset(done_steps)
+    state, action = fns.first_action(state, jnp.asarray(obs))
+    try:
+        while done_steps < cfg.steps:
+            t_train = time.perf_counter()
+            finished = [[] for _ in range(cfg.seeds)]
+            for _ in range(cfg.iters_per_segment):
+                a = np.asarray(action)  # the step's one device round trip
+                final, reward, terminal, nxt, done_returns = train_envs.step(a)
+                for s, f in enumerate(done_returns):
+                    finished[s].extend(f)
+                state, action = fns.step(state, _transition(obs, a, reward, final, terminal), jnp.asarray(nxt))
+                obs = nxt
+            analyse = bool(cfg.analysis_every) and (done_steps + cfg.eval_every) // cfg.analysis_every > done_steps // cfg.analysis_every
+            state, m = fns.segment_end(state, analyse)
+            m = jax.device_get(m)
+            timing["train_s"] += time.perf_counter() - t_train
+            t_eval = time.perf_counter()
+            ret, std = evaluate(eval_envs, fns.det_action, state.params["policy"], int(m["env_steps"][0]) // cfg.eval_every)
+            timing["eval_s"] += time.perf_counter() - t_eval
+            m = dict(m, eval_return=ret, eval_return_std=std, eval_env_steps=np.asarray(m["env_steps"]),
+                     train_return=np.array([float(np.mean(f)) if f else 0.0 for f in finished]))
+            bad = _nonfinite(m)
+            if bad is not None:
+                raise NonFiniteError(bad[0], bad[1], bad[2], last_ckpt)
+            done_steps = int(m["env_steps"][0])
+            rows.extend(_rows_from_metrics(m, cfg.seeds, wall()))
+            bar.update(done_steps, float(ret.mean()), float(ret.std()), wall())
+            if out is not None:
+                atomic_write(os.path.join(out, "metrics.csv"), _csv_text(rows))
+                if done_steps % ckpt_every == 0 or done_steps >= cfg.steps:
+                    save_policy(out, state.params["policy"])
+                    ckpt.save(mngr, done_steps, state, {
+                        "config": cfg.to_dict(), "env_steps": done_steps, "rows": rows, "wall_s": wall()})
+                    last_ckpt = os.path.join(out, "checkpoints", str(done_steps))
+    finally:
+        train_envs.close()
+        eval_envs.close()
+
+    summary = summarize(rows, cfg.seeds, wall())
+    summary["policy_params"] = count_params(jax.tree_util.tree_map(lambda x: x[0], state.params["policy"]))
+    summary["host_train_s"], summary["host_eval_s"] = round(timing["train_s"], 3), round(timing["eval_s"], 3)
+    if out is not None:
+        atomic_write(os.path.join(out, "summary.json"), json.dumps(summary, indent=2))
+        mngr.close()
+    return Result(cfg, rows, summary, state, hp, out)
+
+
+def restore(cfg: Config):
+    """The latest checkpoint's HostState of the run folder cfg.out (leaves with a seed axis), and its meta."""
+    cfg = validate(cfg)
+    _check_available(cfg)
+    probe = host_envs.HostEnv(cfg.env, cfg.episode_length)
+    hp = HostProgram(cfg, probe.observation_size, probe.action_size, probe.episode_length)
+    probe.close()
+    template = jax.eval_shape(jax.vmap(hp.init), seed_keys(cfg))
+    return ckpt.restore(os.path.join(cfg.out, "checkpoints"), template)
+
+
+def benchmark(cfg: Config, steps: int, warmup: int = 300) -> dict:
+    """Env steps per second of the training loop (host steps + the one jitted call per step), after
+    `warmup` iterations (compile included there), over `steps` iterations; no evaluation."""
+    cfg = validate(cfg)
+    hp, fns, train_envs, eval_envs = build(cfg)
+    eval_envs.close()
+    jax.config.update("jax_default_matmul_precision", cfg.matmul_precision)
+    state = fns.init(seed_keys(cfg))
+    obs = train_envs.reset(0)
+    state, action = fns.first_action(state, jnp.asarray(obs))
+    host_s = 0.0
+    t0 = None
+    for it in range(warmup + steps):
+        if it == warmup:
+            np.asarray(action)
+            t0, host_s = time.perf_counter(), 0.0
+        a = np.asarray(action)
+        th = time.perf_counter()
+        final, reward, terminal, nxt, _ = train_envs.step(a)
+        host_s += time.perf_counter() - th
+        state, action = fns.step(state, _transition(obs, a, reward, final, terminal), jnp.asarray(nxt))
+        obs = nxt
+    np.asarray(action)
+    wall = time.perf_counter() - t0
+    train_envs.close()
+    iters = steps
+    return {"iterations": iters, "seeds": cfg.seeds, "num_envs": cfg.num_envs, "wall_s": round(wall, 3),
+            "iterations_per_s": round(iters / wall, 1),
+            "env_steps_per_s_per_seed": round(iters * cfg.num_envs / wall, 1),
+            "env_steps_per_s_all_seeds": round(iters * cfg.num_envs * cfg.seeds / wall, 1),
+            "host_env_step_share": round(host_s / wall, 3),
+            "updates": int(np.asarray(state.updates)[0])}

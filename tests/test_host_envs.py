@@ -1,0 +1,182 @@
+"""Host-stepped gymnasium tasks (envs/host.py, nfsac_jax/host_runner.py), on the CPU with tiny
+networks and a few hundred steps: a short gym:Hopper-v5 run through the CLI, the stored next
+observation at a time limit, terminal vs truncation in the replay, bad names, resume."""
+import csv
+import json
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+gymnasium = pytest.importorskip("gymnasium", reason="host tasks need gymnasium: pip install 'nfsac-jax[host]'")
+
+import jax  # noqa: E402
+
+from envs import host as host_envs  # noqa: E402
+from nfsac_jax.config import ConfigError, resolve, validate  # noqa: E402
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+pytestmark = pytest.mark.skipif(host_envs.available("gym:Hopper-v5") is not None,
+                                reason=f"{host_envs.available('gym:Hopper-v5')}")
+
+TINY = dict(env="gym:Hopper-v5", policy="gaussian", flows=0, hidden=(16,), critic_hidden=(16, 16), seeds=2,
+            steps=200, eval_every=100, start_steps=50, batch_size=32, buffer_size=1000, eval_episodes=2,
+            episode_length=50, analysis_every=0, checkpoint_every=0)
+
+
+def _cli(*args):
+    env = dict(os.environ, PYTHONPATH=ROOT, JAX_PLATFORMS="cpu")
+    return subprocess.run([sys.executable, "-m", "nfsac_jax", *args], capture_output=True, text=True, env=env,
+                          cwd=ROOT, timeout=600)
+
+
+def test_short_run_cli_writes_the_run_folder(tmp_path):
+    out = tmp_path / "run"
+    proc = _cli("train", "--preset", "gym_hopper-sac-paper", "--hidden", "16", "--critic-hidden", "16,16",
+                "--seeds", "2", "--steps", "200", "--eval-every", "100", "--checkpoint-every", "0",
+                "--start-steps", "50", "--batch-size", "32", "--buffer-size", "1000", "--eval-episodes", "2",
+                "--episode-length", "50", "--analysis-every", "0", "--quiet", "--out", str(out))
+    assert proc.returncode == 0, proc.stderr
+    for name in ("config.json", "metrics.csv", "summary.json", "policy.msgpack", "checkpoints"):
+        assert (out / name).exists(), name
+    with open(out / "metrics.csv") as f:
+        rows = list(csv.DictReader(f))
+    from nfsac_jax.runner import CSV_COLUMNS
+
+    assert tuple(rows[0].keys()) == CSV_COLUMNS
+    assert [(r["seed"], r["env_steps"]) for r in rows] == [("0", "100"), ("1", "100"), ("0", "200"), ("1", "200")]
+    assert all(math.isfinite(float(r["eval_return"])) and math.isfinite(float(r["train_return"])) for r in rows)
+    assert int(rows[-1]["updates"]) == 200 - 32 + 1  # one update per step once the replay holds a batch
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["env"] == "gym:Hopper-v5" and cfg["num_envs"] == 1 and cfg["updates_per_iter"] == 1
+    assert json.loads((out / "summary.json").read_text())["env_steps"] == 200
+
+
+def test_bad_task_names_exit_2():
+    proc = _cli("train", "--env", "gym:Nope-v5", "--steps", "10")
+    assert proc.returncode == 2
+    assert proc.stderr.count("\n") == 1 and "gym:" in proc.stderr and "Hopper-v5" in proc.stderr
+    proc = _cli("train", "--env", "Hopper-v5")
+    assert proc.returncode == 2 and "gym:" in proc.stderr and "pybullet:" in proc.stderr
+    with pytest.raises(ConfigError, match="eval_mode"):
+        validate(resolve(None, **dict(TINY, eval_mode="overlap")))
+
+
+class _Recorder:
+    """Wraps a HostEnv and records what each step returned, before any reset."""
+
+    def __init__(self, env):
+        self.env, self.log = env, []
+        self.observation_size, self.action_size, self.episode_length = env.observation_size, env.action_size, env.episode_length
+
+    def reset(self, seed=None):
+        return self.env.reset(seed)
+
+    def step(self, action):
+        result = self.env.step(action)
+        self.log.append(result)
+        return result
+
+    def close(self):
+        self.env.close()
+
+
+def _stored(cfg):
+    """Run the host loop by hand for cfg.steps steps with recording envs; (replay data of seed 0,
+    the step results of seed 0's env 0)."""
+    from nfsac_jax import host_runner
+
+    hp, fns, train_envs, eval_envs = host_runner.build(validate(resolve(None, **cfg)))
+    eval_envs.close()
+    rec = train_envs.envs[0][0] = _Recorder(train_envs.envs[0][0])
+    state = fns.init(host_runner.seed_keys(hp.cfg))
+    obs = train_envs.reset(0)
+    state, action = fns.first_action(state, jax.numpy.asarray(obs))
+    for _ in range(hp.cfg.steps):
+        a = np.asarray(action)
+        final, reward, terminal, nxt, _ = train_envs.step(a)
+        state, action = fns.step(state, host_runner._transition(obs, a, reward, final, terminal), jax.numpy.asarray(nxt))
+        obs = nxt
+    train_envs.close()
+    data = jax.tree_util.tree_map(lambda x: np.asarray(x[0]), state.replay.data)
+    return data, rec.log
+
+
+@pytest.fixture(scope="module")
+def stored():
+    # 400 uniform random steps on Hopper with 20-step episodes: random actions make it fall
+    # (terminated) in some episodes, the others end at the time limit (truncated). One compile.
+    cfg = dict(TINY, seeds=1, steps=400, eval_every=400, start_steps=400, batch_size=32, episode_length=20)
+    return _stored(cfg)
+
+
+def test_time_limit_stores_the_final_observation_not_the_reset_one(stored):
+    data, log = stored
+    truncated = [t for t, (_, _, term, trunc) in enumerate(log) if trunc and not term]
+    assert truncated, "no time-limit end in 400 steps of 20-step episodes"
+    for t in truncated:
+        final_obs = log[t][0]
+        np.testing.assert_array_equal(data.next_obs[t], final_obs)  # the env's final observation
+        assert data.terminal[t] == 0.0  # a truncation bootstraps
+        # the next transition starts from the reset observation, which differs from the final one
+        assert not np.allclose(data.obs[t + 1], final_obs)
+    ended = {t for t, (_, _, term, trunc) in enumerate(log) if term or trunc}
+    for t in range(len(log) - 1):
+        if t not in ended:
+            np.testing.assert_array_equal(data.obs[t + 1], data.next_obs[t])
+
+
+def test_termination_is_stored_as_terminal(stored):
+    data, log = stored
+    terminated = [t for t, (_, _, term, _) in enumerate(log) if term]
+    assert terminated, "no termination in 400 random steps"
+    assert [t for t in range(len(log)) if data.terminal[t] == 1.0] == terminated
+    for t in terminated:
+        np.testing.assert_array_equal(data.next_obs[t], log[t][0])
+
+
+def test_resume_restores_agent_replay_and_counters(tmp_path):
+    from nfsac_jax import host_runner
+
+    cfg = validate(resolve(None, **dict(TINY, out=str(tmp_path / "run"), seeds=1)))
+    first = host_runner.run(cfg, progress=False)
+    restored, meta = host_runner.restore(cfg)
+    assert meta["env_steps"] == 200
+    for a, b in zip(jax.tree_util.tree_leaves(first.state), jax.tree_util.tree_leaves(restored)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    longer = validate(resolve(None, **dict(TINY, out=str(tmp_path / "run"), seeds=1, steps=300)))
+    second = host_runner.run(longer, resume=True, progress=False)
+    assert [r["env_steps"] for r in second.rows] == [100, 200, 300]
+    assert int(np.asarray(second.state.env_steps)[0]) == 300
+    assert int(np.asarray(second.state.replay.size)[0]) == 300
+    assert int(np.asarray(second.state.updates)[0]) == 300 - 32 + 1
+    with open(tmp_path / "run" / "metrics.csv") as f:
+        assert len(list(csv.DictReader(f))) == 3
+
+
+def test_actions_rescaled_to_the_task_box_and_names_checked_without_gymnasium():
+    assert host_envs.is_host("gym:Anything") and not host_envs.is_host("hopper")
+    with pytest.raises(ValueError, match="known ids"):
+        host_envs.split("gym:Hopper-v9")
+    env = host_envs.HostEnv("gym:Humanoid-v5", episode_length=5)
+    assert (env.observation_size, env.action_size, env.episode_length) == (348, 17, 5)
+    np.testing.assert_allclose(env.low + 0.5 * (np.ones(17) + 1.0) * (env.high - env.low), 0.4)
+    env.reset(seed=0)
+    obs, reward, terminated, truncated = env.step(np.ones(17))
+    assert obs.dtype == np.float32 and obs.shape == (348,) and math.isfinite(reward)
+    env.close()
+
+
+def test_pybullet_task_steps():
+    why = host_envs.available("pybullet:HopperBulletEnv-v0")
+    if why is not None:
+        pytest.skip(why)
+    env = host_envs.HostEnv("pybullet:HopperBulletEnv-v0", episode_length=3)
+    obs = env.reset(seed=0)
+    assert obs.shape == (env.observation_size,) == (15,) and env.action_size == 3
+    ends = [env.step(np.zeros(3)) for _ in range(3)]
+    assert ends[-1][3] and not ends[0][3]  # truncated at the time limit
+    env.close()
