@@ -18,7 +18,7 @@ TRAIN    := JAX_COMPILATION_CACHE_DIR=$(XLA_CACHE) JAX_PERSISTENT_CACHE_MIN_COMP
         mujoco mujoco-core brax-sac _preset sparse pybullet ablation table-mujoco table-sparse table-pybullet table-ablation tables curves
 
 help:
-	@echo "make install       create .venv and install nfsac-jax with [dev,bench] (pinned, requirements.lock)"
+	@echo "make install       create .venv and install nfsac-jax with [dev,bench,host] (pinned, requirements.lock)"
 	@echo "make test          install if needed, then run the test suite"
 	@echo "make demo          SAC-NF and SAC on four_goals, 5 vmapped seeds, trajectories figure"
 	@echo "make toy           both toy experiments (four_goals, pitfall) and their figures"
@@ -39,7 +39,7 @@ help:
 
 $(STAMP): pyproject.toml requirements.lock
 	$(PY) -m venv $(VENV)
-	$(BIN)/pip install -q -c requirements.lock -e '.[dev,bench]'
+	$(BIN)/pip install -q -c requirements.lock -e '.[dev,bench,host]'
 	touch $(STAMP)
 
 install: $(STAMP)
