@@ -10,6 +10,9 @@ Episodes: gymnasium's own TimeLimit (the id's `max_episode_steps`, 1000 for ever
 config's episode_length) marks time-limit ends with `truncated`; the task's own ends with
 `terminated`. The host runner keeps a plain list of environments and resets one itself the step it
 ends, after reading the final observation (no vector env, so no autoreset mode is involved).
+gymnasium 1.3.0's vector envs default to AutoresetMode.NEXT_STEP: the step after an episode's end
+only resets (it returns the reset observation, reward 0), so a vector-env loop must drop that step
+and would store the final observation from the previous step; the plain list avoids both.
 """
 from __future__ import annotations
 

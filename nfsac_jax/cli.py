@@ -95,6 +95,8 @@ def _train_epilog() -> str:
     lines = ["tasks (default preset):"]
     for name in envs.names():
         lines.append(f"  {name:<26} {defaults.get(name, '(config defaults)')}")
+    lines.append("  host tasks (nfsac-jax[host]): gym:{Hopper,HalfCheetah,Walker2d,Ant,Humanoid}-{v5,v4}, "
+                 "pybullet:{Hopper,Walker2D,HalfCheetah,Ant,Humanoid}BulletEnv-v0")
     lines.append("presets:")
     for name, values in sorted(presets().items()):
         lines.append(f"  {name:<26} env={values.get('env')} policy={values.get('policy')} flows={values.get('flows', '-')}")
