@@ -14,12 +14,13 @@ RUNS     ?= runs
 XLA_CACHE ?= $(RUNS)/.xla-cache
 TRAIN    := JAX_COMPILATION_CACHE_DIR=$(XLA_CACHE) JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=2 $(BIN)/nfsac train --quiet
 
-.PHONY: help install test demo toy figures bench bench-flows bench-update bench-gpu clean \
+.PHONY: help install test test-fast demo toy figures bench bench-flows bench-update bench-gpu clean \
         mujoco mujoco-core _preset sparse pybullet ablation table-mujoco table-sparse table-pybullet table-ablation tables curves
 
 help:
 	@echo "make install       create .venv and install nfsac-jax with [dev,bench] (pinned, requirements.lock)"
 	@echo "make test          install if needed, then run the test suite"
+	@echo "make test-fast     the suite without the slow and MJX tests (a few minutes, while you work)"
 	@echo "make demo          SAC-NF and SAC on four_goals, 5 vmapped seeds, trajectories figure"
 	@echo "make toy           both toy experiments (four_goals, pitfall) and their figures"
 	@echo "make figures       redraw every figure from the run folders under runs/"
@@ -47,6 +48,11 @@ install: $(STAMP)
 test: $(STAMP)
 	@$(BIN)/python -m pytest -q $(PYTEST_ARGS) tests; rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests" >&2; exit 1; fi; exit $$rc
+
+# Everything but the tests marked slow (learning runs) or mjx (MJX compiles): for use while working.
+test-fast: $(STAMP)
+	@$(BIN)/python -m pytest -q -m "not slow and not mjx" $(PYTEST_ARGS) tests; rc=$$?; \
+	if [ $$rc -eq 5 ]; then echo "make test-fast: pytest collected no tests" >&2; exit 1; fi; exit $$rc
 
 # The README's main command: SAC-NF and SAC side by side (two processes, one per core); two
 # environments per step (update-to-data ratio 1/2) keep it within a minute on a 2-core CPU.

@@ -1,0 +1,69 @@
+"""Session-wide test settings.
+
+JAX's persistent compilation cache, in a fresh temporary folder per pytest session (shared by the
+xdist workers of that session and by the subprocesses the tests start), removed at the end: many
+tests build the same program again (a resumed run compiles the segment of the run it resumes, the
+CLI tests train the same tiny preset, ...); within a session each such program compiles once. Nothing
+survives the session, so every `make test` compiles every program at least once: no compile bug is
+hidden by an old entry. NFSAC_TEST_XLA_CACHE=off turns it off.
+"""
+from __future__ import annotations
+
+import atexit
+import os
+import shutil
+import tempfile
+
+_VAR = "NFSAC_TEST_XLA_CACHE"
+
+if os.environ.get(_VAR) != "off":
+    if not os.environ.get(_VAR):  # the first process of the session (xdist workers inherit it)
+        os.environ[_VAR] = tempfile.mkdtemp(prefix="nfsac-test-xla-cache-")
+        atexit.register(shutil.rmtree, os.environ[_VAR], ignore_errors=True)
+    # env vars reach the subprocesses (CLI tests); the config update covers an already-imported jax
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = os.environ[_VAR]
+    os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0.5"
+
+    import jax
+
+    jax.config.update("jax_compilation_cache_dir", os.environ[_VAR])
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+
+
+import jax  # noqa: E402
+import pytest  # noqa: E402
+
+# XLA's fast-compile options (as tests/test_mujoco_envs.py uses): no LLVM optimisation of the CPU
+# code. They halve compile time or better; the compiled code runs slower, which only matters for
+# tests that run long. The program is the same HLO: results match to rounding.
+FAST_COMPILE = {"xla_backend_optimization_level": 0, "xla_llvm_disable_expensive_passes": True}
+
+
+@pytest.fixture(scope="module")
+def fast_compile():
+    """Every `jax.jit` called in the module (the library's included, module fixtures too) compiles
+    with FAST_COMPILE. (Functions jitted at import time, `@jax.jit` decorators, keep the default.)"""
+    real = jax.jit
+
+    def jit(fun=None, /, **kw):
+        kw["compiler_options"] = {**FAST_COMPILE, **(kw.get("compiler_options") or {})}
+        return (lambda f: real(f, **kw)) if fun is None else real(fun, **kw)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(jax, "jit", jit)
+        yield
+
+
+# The modules whose tests compile training programs (or whole benchmarks) and then run them for a
+# few segments at toy sizes: compile is nearly all of their time, so they compile with FAST_COMPILE.
+# (The learning test, where run time counts, is not among them; test_reliability's slow test runs
+# its training in subprocesses, which keep XLA's default optimisation.)
+FAST_COMPILE_MODULES = {"test_bench_gpu", "test_bench_update", "test_cli", "test_eval_overlap", "test_memory",
+                        "test_mjx_train_smoke", "test_nan_guard", "test_reliability", "test_train"}
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        module = getattr(item, "module", None)
+        if module is not None and module.__name__.rsplit(".", 1)[-1] in FAST_COMPILE_MODULES:
+            item.fixturenames.insert(0, "fast_compile")
