@@ -30,13 +30,37 @@ if os.environ.get(_VAR) != "off":
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
 
 
+import functools  # noqa: E402
+
 import jax  # noqa: E402
 import pytest  # noqa: E402
+from jax._src import core as jax_core  # noqa: E402
 
 # XLA's fast-compile options (as tests/test_mujoco_envs.py uses): no LLVM optimisation of the CPU
 # code. They halve compile time or better; the compiled code runs slower, which only matters for
 # tests that run long. The program is the same HLO: results match to rounding.
 FAST_COMPILE = {"xla_backend_optimization_level": 0, "xla_llvm_disable_expensive_passes": True}
+
+
+class _FastJit:
+    """jax.jit(fun, **kw) that compiles with FAST_COMPILE when called at top level; called inside
+    another trace (optax, rejax and others jit helpers that run nested) it is the plain jit, since
+    JAX takes compiler options only on a top-level jit. Attributes (lower, eval_shape, ...) are the
+    fast one's."""
+
+    def __init__(self, real, fun, kw):
+        self._plain = real(fun, **kw)
+        self._fast = real(fun, **{**kw, "compiler_options": {**FAST_COMPILE, **(kw.get("compiler_options") or {})}})
+        functools.update_wrapper(self, fun)
+
+    def __call__(self, *args, **kwargs):
+        return (self._fast if jax_core.trace_state_clean() else self._plain)(*args, **kwargs)
+
+    def __get__(self, obj, objtype=None):  # a jitted method binds its instance, as jax.jit's does
+        return self if obj is None else functools.partial(self, obj)
+
+    def __getattr__(self, name):
+        return getattr(self._fast, name)
 
 
 @pytest.fixture(scope="module")
@@ -46,8 +70,7 @@ def fast_compile():
     real = jax.jit
 
     def jit(fun=None, /, **kw):
-        kw["compiler_options"] = {**FAST_COMPILE, **(kw.get("compiler_options") or {})}
-        return (lambda f: real(f, **kw)) if fun is None else real(fun, **kw)
+        return (lambda f: _FastJit(real, f, kw)) if fun is None else _FastJit(real, fun, kw)
 
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(jax, "jit", jit)
