@@ -93,7 +93,8 @@ def _program(name, starts):
     return env, jax.jit(run, compiler_options=_FAST_COMPILE)
 
 
-@pytest.mark.parametrize("name", envs.names())
+@pytest.mark.parametrize("name", [n if n in envs.TOY_TASKS else pytest.param(n, marks=pytest.mark.mjx)
+                                  for n in envs.names()])
 def test_auto_reset_past_time_limit_and_termination(name):
     starts = "cached" if name in ("pitfall", "hopper") else "fresh"  # both restart modes on real tasks
     env, run = _program(name, starts)

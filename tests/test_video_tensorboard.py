@@ -50,6 +50,7 @@ def test_toy_video_frames_differ_and_have_the_size_asked(tmp_path, capsys):
     assert any(not np.array_equal(frames[0], f) for f in frames[1:])
 
 
+@pytest.mark.mjx
 def test_mjx_hopper_video(tmp_path):
     from nfsac_jax.video import render_run
 
