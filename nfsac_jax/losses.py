@@ -74,5 +74,8 @@ def td3_actor_loss(policy_params, q_params, obs, det_fn, q_fn):
     return -jnp.mean(q_fn(sg(q_params), obs, det_fn(policy_params, obs))[0])
 
 
-def polyak(target, online, tau):
-    return jax.tree_util.tree_map(lambda t, o: (1.0 - tau) * t + tau * o, target, online)
+def polyak(target, online, tau, one_minus_tau=None):
+    """(1 - tau) target + tau online; `one_minus_tau` given: that value for 1 - tau (a traced tau
+    comes with 1 - tau rounded once from float64, as a Python constant tau gives)."""
+    keep = 1.0 - tau if one_minus_tau is None else one_minus_tau
+    return jax.tree_util.tree_map(lambda t, o: keep * t + tau * o, target, online)

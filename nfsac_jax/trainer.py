@@ -25,6 +25,11 @@ from nfsac_jax.config import Config, validate
 from nfsac_jax.networks import Critics
 from nfsac_jax.policy import make_policy
 
+# Continuous hyperparameters that may be traced inputs of the compiled program (a sweep vmaps them
+# like seeds; see HParams). Structural fields (policy, flows, sizes, num_envs, batch) stay static.
+HPARAMS = ("alpha", "lr_q", "lr_v", "lr_theta", "lr_phi", "lr_alpha", "tau", "gamma", "reward_scale",
+           "flow_weight_decay", "target_entropy")
+
 # Quantities watched for NaN/inf, in the order of TrainState.nonfinite.
 WATCHED = ("q_loss", "pi_loss", "v_loss", "alpha")
 METRICS = ("q_loss", "pi_loss", "v_loss", "alpha", "entropy")
@@ -58,6 +63,27 @@ class EvalCohorts:
     slot: jax.Array       # int32 []
 
 
+@struct.dataclass
+class HParams:
+    """The per-agent continuous hyperparameters, float32 scalars (leading axes when stacked for
+    vmap). Build them with `Program.hparams(cfg)`: `one_minus_tau` is 1 - tau computed in float64 on
+    the host and rounded once, as the constant program does, so a traced run is bitwise the
+    constant one. alpha is the fixed temperature (the initial one with autotune); target_entropy
+    is the resolved value (-|A| when the config has None)."""
+    alpha: Any
+    lr_q: Any
+    lr_v: Any
+    lr_theta: Any
+    lr_phi: Any
+    lr_alpha: Any
+    tau: Any
+    one_minus_tau: Any
+    gamma: Any
+    reward_scale: Any
+    flow_weight_decay: Any
+    target_entropy: Any
+
+
 def _accumulate(ret, alive, stepped):
     """Evaluation returns after one step: add the reward of the episodes still running, then mark
     the ones this step ended. where, not multiply: a finished physics state may hold NaNs."""
@@ -75,7 +101,7 @@ def _labels(params):
     return out
 
 
-def make_optimizer(cfg: Config) -> optax.GradientTransformation:
+def make_optimizer(cfg: Config, hp: "HParams | None" = None) -> optax.GradientTransformation:
     """One multi_transform: V, Q, base policy theta, flows phi and alpha each with its own rate.
 
     cfg.optimizer_layout "flat": each group's Adam runs on one vector of all its leaves
@@ -84,18 +110,25 @@ def make_optimizer(cfg: Config) -> optax.GradientTransformation:
     tests/test_optimizer.py), in fewer compiled kernels (XLA CPU, one hopper-sized update: 151 ->
     132 fusions for Gaussian SAC, 483 -> 407 with 5 radial flows, whose three small leaves per layer
     each get their own Adam kernels; `nfsac bench update --optimizer-layouts per_leaf,flat`). Why it
-    may matter: on a GPU the update is latency-bound (docs/BENCHMARKS.md); not measured there yet."""
+    may matter: on a GPU the update is latency-bound (docs/BENCHMARKS.md); not measured there yet.
+
+    `hp` (HParams, traced): the learning rates are those values rather than the config's
+    constants. The state layout is the same either way (Adam's state does not hold its rate), so
+    one `init` serves both; the flow weight decay is then applied to the gradients by
+    `Program.update` (identity in its place here, whose state is the same empty one)."""
     wrap = optax.flatten if cfg.optimizer_layout == "flat" else (lambda tx: tx)
-    phi = optax.adam(cfg.lr_of("phi"))
+    lr = cfg.lr_of if hp is None else (lambda group: getattr(hp, f"lr_{group}"))
+    phi = optax.adam(lr("phi"))
     if cfg.flow_weight_decay > 0:
-        phi = optax.chain(optax.add_decayed_weights(cfg.flow_weight_decay), phi)
+        decay = optax.add_decayed_weights(cfg.flow_weight_decay) if hp is None else optax.identity()
+        phi = optax.chain(decay, phi)
     groups = {
-        "theta": wrap(optax.adam(cfg.lr_of("theta"))),
+        "theta": wrap(optax.adam(lr("theta"))),
         # optax.flatten cannot concatenate an empty group (no flows; no V with twin-Q critics)
         "phi": wrap(phi) if cfg.num_flows else phi,
-        "q": wrap(optax.adam(cfg.lr_of("q"))),
-        "v": wrap(optax.adam(cfg.lr_of("v"))) if cfg.critic == "v" else optax.adam(cfg.lr_of("v")),
-        "log_alpha": optax.adam(cfg.lr_of("alpha")) if cfg.autotune else optax.set_to_zero(),
+        "q": wrap(optax.adam(lr("q"))),
+        "v": wrap(optax.adam(lr("v"))) if cfg.critic == "v" else optax.adam(lr("v")),
+        "log_alpha": optax.adam(lr("alpha")) if cfg.autotune else optax.set_to_zero(),
     }
     return optax.multi_transform(groups, _labels)
 
@@ -116,14 +149,43 @@ class Program:
         self.tx = make_optimizer(cfg)
         self.target_entropy = -float(self.act_size) if cfg.target_entropy is None else float(cfg.target_entropy)
 
+    # ------------------------------------------------------------ hyperparameters
+    def hparams(self, cfg: Config | None = None) -> HParams:
+        """The HParams of `cfg` (default: this program's config; a sweep point's config gives that
+        point's), as numpy float32 scalars."""
+        import numpy as np
+
+        cfg = self.cfg if cfg is None else cfg
+        f = lambda x: np.asarray(x, np.float32)  # noqa: E731
+        te = -float(self.act_size) if cfg.target_entropy is None else float(cfg.target_entropy)
+        return HParams(alpha=f(cfg.alpha), lr_q=f(cfg.lr_of("q")), lr_v=f(cfg.lr_of("v")),
+                       lr_theta=f(cfg.lr_of("theta")), lr_phi=f(cfg.lr_of("phi")), lr_alpha=f(cfg.lr_of("alpha")),
+                       tau=f(cfg.tau), one_minus_tau=f(1.0 - cfg.tau), gamma=f(cfg.gamma),
+                       reward_scale=f(cfg.reward_scale), flow_weight_decay=f(cfg.flow_weight_decay),
+                       target_entropy=f(te))
+
+    def _hp(self, hp):
+        """The values the program uses: `hp` (traced) or, for None, the config's Python constants
+        (the program compiled before hyperparameters were inputs, bit for bit)."""
+        if hp is not None:
+            return hp
+        cfg = self.cfg
+        return HParams(alpha=cfg.alpha, lr_q=cfg.lr_of("q"), lr_v=cfg.lr_of("v"), lr_theta=cfg.lr_of("theta"),
+                       lr_phi=cfg.lr_of("phi"), lr_alpha=cfg.lr_of("alpha"), tau=cfg.tau,
+                       one_minus_tau=1.0 - cfg.tau, gamma=cfg.gamma, reward_scale=cfg.reward_scale,
+                       flow_weight_decay=cfg.flow_weight_decay, target_entropy=self.target_entropy)
+
     # ------------------------------------------------------------ state
-    def init(self, key) -> TrainState:
+    def init(self, key, hp: HParams | None = None) -> TrainState:
+        """The initial state of one agent; `hp` (traced) sets the initial alpha, else the config."""
         cfg = self.cfg
         k_pi, k_q, k_v, k_env, key = jax.random.split(key, 5)
+        log_alpha = (jnp.log(jnp.asarray(max(cfg.alpha, 1e-8), jnp.float32)) if hp is None
+                     else jnp.log(jnp.maximum(jnp.asarray(hp.alpha, jnp.float32), jnp.float32(1e-8))))
         params = {
             "policy": self.policy.init(k_pi, self.obs_size),
             "q": self.critics.init_q(k_q, self.obs_size, self.act_size),
-            "log_alpha": jnp.log(jnp.asarray(max(cfg.alpha, 1e-8), jnp.float32)),
+            "log_alpha": log_alpha,
         }
         if cfg.algo == "td3":
             target = {"q": params["q"], "policy": params["policy"]}
@@ -173,19 +235,22 @@ class Program:
         return self.policy.sample_and_log_prob(params["policy"], obs, key)[0]
 
     # ------------------------------------------------------------ one gradient update
-    def update(self, params, target, opt_state, num_updates, batch, key):
+    def update(self, params, target, opt_state, num_updates, batch, key, hp: HParams | None = None):
+        """One gradient update. `hp` None: the config's constants; else the traced HParams."""
         cfg, q_fn, v_fn = self.cfg, self.critics.q, self.critics.v
+        h = self._hp(hp)
+        tx = self.tx if hp is None else make_optimizer(cfg, hp)
         sample_fn = self.policy.sample_and_log_prob
         k_next, k_pi = jax.random.split(key)
 
         if cfg.algo == "td3":
             det_fn = self.policy.deterministic_action
             q_loss, g_q = jax.value_and_grad(losses.td3_critic_loss)(
-                params["q"], target["q"], target["policy"], batch, k_next, cfg.gamma, cfg.reward_scale,
+                params["q"], target["q"], target["policy"], batch, k_next, h.gamma, h.reward_scale,
                 cfg.td3_target_noise, cfg.td3_noise_clip, det_fn, q_fn)
             pi_loss, g_pi = jax.value_and_grad(losses.td3_actor_loss)(params["policy"], params["q"], batch.obs, det_fn, q_fn)
             grads = {"policy": g_pi, "q": g_q, "log_alpha": jnp.zeros(())}
-            upd, new_opt = self.tx.update(grads, opt_state, params)
+            upd, new_opt = tx.update(grads, opt_state, params)
             new_params = optax.apply_updates(params, upd)
             # Delayed policy: the actor (and the targets) move every td3_policy_delay updates only.
             act_now = (num_updates % cfg.td3_policy_delay) == 0
@@ -195,13 +260,14 @@ class Program:
             for group in ("theta", "phi"):
                 inner[group] = keep(new_opt.inner_states[group], opt_state.inner_states[group])
             new_opt = new_opt._replace(inner_states=inner)
-            new_target = keep({"q": losses.polyak(target["q"], new_params["q"], cfg.tau),
-                               "policy": losses.polyak(target["policy"], new_params["policy"], cfg.tau)}, target)
+            new_target = keep({"q": losses.polyak(target["q"], new_params["q"], h.tau, h.one_minus_tau),
+                               "policy": losses.polyak(target["policy"], new_params["policy"], h.tau,
+                                                       h.one_minus_tau)}, target)
             metrics = {"q_loss": q_loss, "pi_loss": pi_loss, "v_loss": jnp.zeros(()),
                        "alpha": jnp.zeros(()), "entropy": jnp.zeros(())}
             return new_params, new_target, new_opt, metrics
 
-        alpha = jnp.exp(params["log_alpha"]) if cfg.autotune else jnp.asarray(cfg.alpha, jnp.float32)
+        alpha = jnp.exp(params["log_alpha"]) if cfg.autotune else jnp.asarray(h.alpha, jnp.float32)
         (pi_loss, (log_prob, q_new)), g_pi = jax.value_and_grad(losses.actor_loss, has_aux=True)(
             params["policy"], params["q"], batch.obs, k_pi, alpha, sample_fn, q_fn)
         grads = {"policy": g_pi, "log_alpha": jnp.zeros(())}
@@ -210,24 +276,34 @@ class Program:
             v_target = q_new - alpha * log_prob
             v_loss, grads["v"] = jax.value_and_grad(losses.value_loss)(params["v"], batch.obs, v_target, v_fn)
             q_loss, grads["q"] = jax.value_and_grad(losses.critic_loss_v)(
-                params["q"], target["v"], batch, cfg.gamma, cfg.reward_scale, q_fn, v_fn)
+                params["q"], target["v"], batch, h.gamma, h.reward_scale, q_fn, v_fn)
         else:
             next_action, next_log_prob = sample_fn(params["policy"], batch.next_obs, k_next)
             q_loss, grads["q"] = jax.value_and_grad(losses.critic_loss_q)(
                 params["q"], target["q"], batch, jax.lax.stop_gradient(next_action),
-                jax.lax.stop_gradient(next_log_prob), alpha, cfg.gamma, cfg.reward_scale, q_fn)
+                jax.lax.stop_gradient(next_log_prob), alpha, h.gamma, h.reward_scale, q_fn)
         if cfg.autotune:
-            grads["log_alpha"] = jax.grad(losses.alpha_loss)(params["log_alpha"], log_prob, self.target_entropy)
-        upd, new_opt = self.tx.update(grads, opt_state, params)
+            grads["log_alpha"] = jax.grad(losses.alpha_loss)(params["log_alpha"], log_prob, h.target_entropy)
+        if hp is not None:
+            grads = self._decay_flows(grads, params, hp.flow_weight_decay)
+        upd, new_opt = tx.update(grads, opt_state, params)
         new_params = optax.apply_updates(params, upd)
         tracked = "v" if cfg.critic == "v" else "q"
-        new_target = {tracked: losses.polyak(target[tracked], new_params[tracked], cfg.tau)}
+        new_target = {tracked: losses.polyak(target[tracked], new_params[tracked], h.tau, h.one_minus_tau)}
         metrics = {"q_loss": q_loss, "pi_loss": pi_loss, "v_loss": v_loss, "alpha": alpha,
                    "entropy": -jnp.mean(log_prob)}
         return new_params, new_target, new_opt, metrics
 
+    @staticmethod
+    def _decay_flows(grads, params, decay):
+        """L2 weight decay of the flow parameters with a traced rate: g + decay * p, as optax's
+        add_decayed_weights does in the constant program; exactly g where the rate is 0."""
+        phi = jax.tree_util.tree_map(lambda g, p: jnp.where(decay > 0, g + decay * p, g),
+                                     grads["policy"]["phi"], params["policy"]["phi"])
+        return dict(grads, policy=dict(grads["policy"], phi=phi))
+
     # ------------------------------------------------------------ one iteration
-    def iteration(self, state: TrainState, _=None):
+    def iteration(self, state: TrainState, _=None, hp: HParams | None = None):
         cfg = self.cfg
         key, k_act, k_rand, k_upd = jax.random.split(state.key, 4)
 
@@ -261,7 +337,7 @@ class Program:
             params, target, opt_state, n_upd, nonfinite = carry
             k_batch, k_loss = jax.random.split(k)
             batch = replay_lib.sample(replay, k_batch, cfg.batch_size)
-            new = self.update(params, target, opt_state, n_upd, batch, k_loss)
+            new = self.update(params, target, opt_state, n_upd, batch, k_loss, hp)
             pick = lambda a, b: jax.tree_util.tree_map(lambda x, y: jnp.where(ready, x, y), a, b)
             params, target, opt_state = pick(new[:3], (params, target, opt_state))
             m = new[3]
@@ -404,15 +480,16 @@ class Program:
         return (env_steps_after // every) > (before // every)
 
     # ------------------------------------------------------------ one segment
-    def segment(self, state: TrainState, analyse=False):
+    def segment(self, state: TrainState, analyse=False, hp: HParams | None = None):
         """`iters_per_segment` iterations, then an evaluation (and, when `analyse`, the shape KL).
         `analyse` is a scalar bool that is the same for every seed (vmap it with in_axes None so
-        lax.cond stays a real branch). Returns (state, metrics of scalars).
+        lax.cond stays a real branch). `hp`: this agent's HParams (traced; vmap them with the
+        state), None: the config's constants. Returns (state, metrics of scalars).
         train_resets "segment": first one reset per training env, its next start (the evaluation
         episodes in flight need none: they are masked once they end)."""
         if self.train_env.starts == "cached":  # (train_resets "segment", chosen in __init__)
             state = state.replace(env_state=jax.vmap(self.train_env.refresh)(state.env_state))
-        state, m = jax.lax.scan(self.iteration, state, None, length=self.cfg.iters_per_segment)
+        state, m = jax.lax.scan(lambda s, _: self.iteration(s, hp=hp), state, None, length=self.cfg.iters_per_segment)
         key, k_eval = jax.random.split(state.key)
         state = state.replace(key=key)
         if state.evals is None:
@@ -454,15 +531,18 @@ def build(cfg: Config) -> Program:
 
 
 def make_train(cfg: Config):
-    """`train(key) -> (final TrainState, metrics stacked over segments)`; pure: jit and vmap it.
-    With eval_mode overlap the last evaluations are still in flight in the final state:
-    `train.program.drain(state)` finishes them."""
+    """`train(key, hparams=None) -> (final TrainState, metrics stacked over segments)`; pure: jit
+    and vmap it (over keys, and over hparams like keys: `jax.vmap(train)(keys, hps)` with `hps` an
+    HParams of stacked values, e.g. `nfsac_jax.sweep.agent_hparams`). hparams None: the config's
+    values as compile-time constants (the program of before; a traced HParams of the same values
+    gives the same bits). With eval_mode overlap the last evaluations are still in flight in the
+    final state: `train.program.drain(state)` finishes them."""
     program = build(cfg)
 
-    def train(key):
-        state = program.init(key)
+    def train(key, hparams: HParams | None = None):
+        state = program.init(key, hparams)
         ends = (jnp.arange(program.cfg.num_segments) + 1) * program.cfg.eval_every
-        return jax.lax.scan(lambda s, end: program.segment(s, program.analyse_now(end)), state, ends)
+        return jax.lax.scan(lambda s, end: program.segment(s, program.analyse_now(end), hparams), state, ends)
 
     train.program = program
     return train
