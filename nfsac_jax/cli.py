@@ -5,7 +5,7 @@
     nfsac table  mujoco|sparse|pybullet|ablation [ROOT]   the paper's tables from run folders
     nfsac analyse RUN_DIR                                 policy-shape analysis (gap statistic, moments, KL)
     nfsac brax-sac --task T --seeds N --out DIR           Brax's SAC on our task, as our run folder
-    nfsac bench  flows|update                             benchmarks, JSON on stdout
+    nfsac bench  flows|update|gpu|sweep                   benchmarks, JSON on stdout
 
 Exit codes: 0 success; 2 bad input (one line on stderr naming the field, before any compile);
 3 a non-finite loss/parameter/return stopped the run (the last good checkpoint is kept).
@@ -63,6 +63,7 @@ _TRAIN_FLAGS = [
      "the next segments' training environments; reported when they finish)"),
     ("--train-resets", "train_resets", str, "fresh (a finished training env restarts from a new reset: one reset "
      "per env per step under vmap) | segment (from a start cached per env, redrawn once per segment)"),
+    ("--devices", "devices", int, "devices the agents (seeds x sweep settings) are sharded over (default: all)"),
     ("--out", "out", str, "run folder"),
 ]
 
@@ -108,6 +109,10 @@ def build_parser() -> argparse.ArgumentParser:
     for flag, dest, typ, text in _TRAIN_FLAGS:
         train.add_argument(flag, dest=dest, type=str if dest in ("hidden", "critic_hidden") else typ, help=text)
     train.add_argument("--autotune", action="store_true", default=None, help="learn alpha (target entropy -|A|)")
+    train.add_argument("--sweep", action="append", metavar="FIELD=V1,V2,...",
+                       help="sweep a continuous hyperparameter in the same program (repeatable: the grid of all "
+                       "--sweep flags x --seeds agents); FIELD: alpha, lr, lr_q, lr_v, lr_theta, lr_phi, lr_alpha, "
+                       "tau, gamma, reward_scale, flow_weight_decay, target_entropy")
     train.add_argument("--resume", action="store_true", help="continue the run in --out from its latest checkpoint")
     train.add_argument("--overwrite", action="store_true", help="replace a non-empty --out folder")
     train.add_argument("--quiet", action="store_true", help="no progress output")
@@ -131,7 +136,7 @@ def build_parser() -> argparse.ArgumentParser:
                           "(`nfsac brax-sac --help`)", add_help=False)
     peer.add_argument("rest", nargs=argparse.REMAINDER)
     bench = sub.add_parser("bench", help="benchmarks (JSON on stdout)")
-    bench.add_argument("name", help="flows | update")
+    bench.add_argument("name", help="flows | update | gpu | sweep")
     bench.add_argument("rest", nargs=argparse.REMAINDER)
     return parser
 
@@ -145,6 +150,10 @@ def _cmd_train(args) -> int:
         if overrides[name] is not None:
             overrides[name] = _sizes(overrides[name], flag)
     try:
+        if args.sweep:
+            from nfsac_jax.sweep import parse
+
+            overrides["sweep"] = parse(args.sweep)
         cfg = validate(resolve(args.preset, **overrides))
     except ConfigError as err:
         return _bad(str(err))
@@ -158,6 +167,15 @@ def _cmd_train(args) -> int:
         print(f"nfsac: error: {err}", file=sys.stderr)
         return EXIT_NONFINITE
     s = result.summary
+    if "settings" in s:  # a sweep: one line per setting
+        from nfsac_jax.sweep import label
+
+        for point in s["settings"]:
+            print(f"{label(point['hparams'])}: best eval return {point['max_eval_return_mean']:.2f} +- "
+                  f"{point['max_eval_return_std']:.2f} over {cfg.seeds} seeds")
+        print(f"done: {len(s['settings'])} settings x {cfg.seeds} seeds, {s['wall_s']:.1f}s"
+              + (f", run folder {cfg.out}" if cfg.out else ""))
+        return 0
     print(f"done: best eval return {s['max_eval_return_mean']:.2f} +- {s['max_eval_return_std']:.2f} "
           f"over {cfg.seeds} seeds, {s['wall_s']:.1f}s" + (f", run folder {cfg.out}" if cfg.out else ""))
     return 0

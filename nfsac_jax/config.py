@@ -98,6 +98,11 @@ class Config:
     # the start of each segment (envs.AutoReset starts="cached"): no reset per step, but the episodes
     # an env finishes within one segment all restart from the same start. Evaluation is unchanged.
     train_resets: str = "fresh"
+    # hyperparameter sweep in one program (nfsac_jax/sweep.py): ((field, (values...)), ...); the grid
+    # of their product x seeds trains as one vmapped agent axis. (): a plain run.
+    sweep: tuple = ()
+    # devices the agent axis (seeds x settings) is sharded over (nfsac_jax/sharding.py); None: all
+    devices: Optional[int] = None
     out: Optional[str] = None
 
     # ---- derived quantities (not fields) ----
@@ -125,6 +130,7 @@ class Config:
         d = dataclasses.asdict(self)
         d["hidden"] = list(self.hidden)
         d["critic_hidden"] = list(self.critic_hidden)
+        d["sweep"] = {name: list(values) for name, values in self.sweep}
         return d
 
     @classmethod
@@ -137,11 +143,15 @@ class Config:
         for name in ("hidden", "critic_hidden"):
             if name in d and d[name] is not None:
                 d[name] = tuple(int(v) for v in d[name])
+        if "sweep" in d:
+            from nfsac_jax.sweep import normalise
+
+            d["sweep"] = normalise(d["sweep"])
         return cls(**d)
 
 
 # Fields that may differ between a checkpoint and a resumed run.
-RESUMABLE_FIELDS = ("steps", "out")
+RESUMABLE_FIELDS = ("steps", "out", "devices")
 
 
 # ---------------------------------------------------------------- presets
@@ -185,7 +195,7 @@ def resolve(preset: Optional[str] = None, **overrides: Any) -> Config:
         values.update(all_presets[preset])
         values["preset"] = preset
     values.update(overrides)
-    cfg = Config.from_dict(values)
+    cfg = Config.from_dict(values)  # (a sweep given as a dict becomes (field, values) pairs)
     if cfg.policy == "gaussian" and cfg.flows != 0:
         cfg = dataclasses.replace(cfg, flows=0)
     return cfg
@@ -269,10 +279,19 @@ def validate(cfg: Config) -> Config:
         raise ConfigError("tau", f"must be in (0, 1], got {cfg.tau!r}")
     if cfg.target_entropy is not None and not math.isfinite(cfg.target_entropy):
         raise ConfigError("target_entropy", f"must be finite, got {cfg.target_entropy!r}")
+    if cfg.devices is not None:
+        _int_at_least("devices", cfg.devices, 1)
+    if not isinstance(cfg.sweep, tuple):
+        raise ConfigError("sweep", f"expected (field, values) pairs, got {cfg.sweep!r}")
+    if cfg.sweep:
+        from nfsac_jax import sweep
+
+        sweep.check(cfg)
     return cfg
 
 
 def replay_bytes(cfg: Config, obs_size: int, act_size: int) -> int:
-    """Bytes the replay buffers of all seeds take on the device (float32 fields)."""
+    """Bytes the replay buffers of all agents (seeds x sweep settings) take (float32 fields)."""
     per_transition = 4 * (2 * obs_size + act_size + 2)
-    return cfg.seeds * cfg.buffer_size * per_transition
+    settings = math.prod(len(values) for _, values in cfg.sweep)
+    return cfg.seeds * settings * cfg.buffer_size * per_transition

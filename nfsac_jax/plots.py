@@ -78,7 +78,35 @@ def pitfall(run_dirs, out_dir: str, per_seed: int = 10) -> list[str]:
     return [path]
 
 
-def read_metrics(run_dir: str) -> dict[int, list[dict]]:
+def swept_fields(run_dir: str) -> list:
+    """The swept fields of a run folder's config.json ([] for a plain run); their metrics.csv
+    columns are `sweep.column(field)`."""
+    with open(os.path.join(run_dir, "config.json")) as f:
+        return list(json.load(f).get("sweep") or {})
+
+
+def read_metrics_by_setting(run_dir: str) -> dict[str, dict[int, list[dict]]]:
+    """{setting label ('alpha=0.05, lr_phi=0.0003'; '' for a plain run): {seed: rows}}, settings in
+    the order they first appear (the agent order of the run)."""
+    names = swept_fields(run_dir)
+    if not names:
+        return {"": read_metrics(run_dir)}
+    from nfsac_jax.sweep import column, label
+
+    out: dict = {}
+    for seed, rows in read_metrics(run_dir, by_agent=True).items():
+        for r in rows:
+            point = {n: r[column(n)] for n in names}
+            out.setdefault(label(point), defaultdict(list))[int(r["seed"])].append(r)
+    return {k: dict(v) for k, v in out.items()}
+
+
+def read_metrics(run_dir: str, by_agent: bool = False) -> dict[int, list[dict]]:
+    """{seed: rows} of metrics.csv (floats; NaN for empty cells). A sweep's seeds repeat over its
+    settings: read it with `read_metrics_by_setting` (by_agent: keyed by (setting values, seed))."""
+    from nfsac_jax.sweep import column
+
+    names = [column(n) for n in swept_fields(run_dir)] if by_agent else []
     by_seed = defaultdict(list)
     with open(os.path.join(run_dir, "metrics.csv")) as f:
         for row in csv.DictReader(f):
@@ -86,6 +114,8 @@ def read_metrics(run_dir: str) -> dict[int, list[dict]]:
                 # empty cells (e.g. kl_to_gaussian where it was not computed) read as NaN
                 values = {k: float(v) if v != "" else float("nan") for k, v in row.items()}
                 seed = int(row["seed"])
+                if names:
+                    seed = (tuple(float(row[n]) for n in names), seed)
             except (TypeError, ValueError):  # a line cut short by a killed process: skip it
                 continue
             by_seed[seed].append(values)
@@ -102,15 +132,13 @@ def smooth(y, window: int = 7):
     return savgol_filter(y, window, 2)
 
 
-def curves(run_dirs, out_dir: str, window: int = 7) -> list[str]:
-    """Learning curves: mean eval return over seeds (smoothed) with a +-1 std band, one line per run."""
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    drawn = 0
-    for run in run_dirs:
+def curve_series(run_dirs, window: int = 7) -> list[tuple]:
+    """(legend label, x, smoothed mean, smoothed std) per run, per setting of a sweep (settings are
+    never averaged together); runs with no evaluation yet are left out."""
+    series = []
+    for run, setting, seeds in ((run, k, v) for run in run_dirs for k, v in read_metrics_by_setting(run).items()):
         by_seed = {}
-        for seed, rows in read_metrics(run).items():
+        for seed, rows in seeds.items():
             # evaluations only (eval_mode overlap leaves some rows without one), at the step of the
             # evaluated policy (eval_env_steps; older runs lack the column: their env_steps)
             pts = sorted((r.get("eval_env_steps", r["env_steps"]), r["eval_return"]) for r in rows
@@ -119,16 +147,27 @@ def curves(run_dirs, out_dir: str, window: int = 7) -> list[str]:
         n = min((len(v) for v in by_seed.values()), default=0)
         if n == 0:  # a run still compiling or before its first evaluation: nothing to draw yet
             continue
-        drawn += 1
         x = np.array([p[0] for p in next(iter(by_seed.values()))[:n]])
         ys = np.array([[p[1] for p in v[:n]] for v in by_seed.values()])
         mean, std = smooth(ys.mean(0), window), smooth(ys.std(0), window)
         unfinished = "" if os.path.isfile(os.path.join(run, "summary.json")) else f", unfinished: to {x[-1] / 1000:.0f}k"
-        ax.plot(x, mean, label=f"{_label(run)} ({os.path.basename(os.path.normpath(run))}{unfinished})")
-        ax.fill_between(x, mean - std, mean + std, alpha=0.2)
-    if drawn == 0:
-        plt.close(fig)
+        what = f", {setting}" if setting else ""
+        series.append((f"{_label(run)} ({os.path.basename(os.path.normpath(run))}{what}{unfinished})", x, mean, std))
+    return series
+
+
+def curves(run_dirs, out_dir: str, window: int = 7) -> list[str]:
+    """Learning curves: mean eval return over seeds (smoothed) with a +-1 std band, one line per run
+    (per setting of a sweep)."""
+    import matplotlib.pyplot as plt
+
+    series = curve_series(run_dirs, window)
+    if not series:
         return []
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for label, x, mean, std in series:
+        ax.plot(x, mean, label=label)
+        ax.fill_between(x, mean - std, mean + std, alpha=0.2)
     ax.set_xlabel("environment steps")
     ax.set_ylabel("evaluation return")
     ax.legend(fontsize=8)

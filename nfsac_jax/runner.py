@@ -5,8 +5,8 @@ It never steps an environment or an update itself: each call of `segment` runs
 
 Run folder (`--out`):
     config.json     the fully resolved config
-    metrics.csv     one row per seed per evaluation
-    summary.json    best and final returns, wall time
+    metrics.csv     one row per seed (per sweep setting) per evaluation; a sweep's fields are columns
+    summary.json    best and final returns, wall time; a sweep's per setting under "settings"
     policy.msgpack  policy parameters of every seed (for `nfsac_jax.load`)
     checkpoints/    orbax checkpoints of the full training state (see checkpoint.py)
 """
@@ -32,6 +32,8 @@ from flax import serialization
 
 from nfsac_jax import _checks
 from nfsac_jax import checkpoint as ckpt
+from nfsac_jax import sharding
+from nfsac_jax import sweep as sweep_lib
 from nfsac_jax.analysis import count_params
 from nfsac_jax.config import RESUMABLE_FIELDS, Config, ConfigError, replay_bytes, validate
 from nfsac_jax.trainer import METRICS, WATCHED, Program, seed_keys
@@ -45,18 +47,19 @@ CSV_COLUMNS = ("seed", "env_steps", "eval_return", "eval_return_std", "eval_env_
 class NonFiniteError(RuntimeError):
     """A loss, parameter or return went NaN/inf. str() is the one-line report."""
 
-    def __init__(self, quantity: str, seed: int, env_step: int, checkpoint: Optional[str]):
-        self.quantity, self.seed, self.env_step = quantity, seed, env_step
+    def __init__(self, quantity: str, seed: int, env_step: int, checkpoint: Optional[str], setting: str = ""):
+        self.quantity, self.seed, self.env_step, self.setting = quantity, seed, env_step, setting
         kept = f"; last good checkpoint kept: {checkpoint}" if checkpoint else "; no checkpoint was written yet"
-        super().__init__(f"non-finite {quantity} in seed {seed} at environment step {env_step}{kept}")
+        where = f" ({setting})" if setting else ""
+        super().__init__(f"non-finite {quantity} in seed {seed}{where} at environment step {env_step}{kept}")
 
 
 @dataclass
 class Result:
     config: Config
-    rows: list            # metrics rows (dicts), one per seed per evaluation
+    rows: list            # metrics rows (dicts), one per seed (per sweep setting) per evaluation
     summary: dict
-    state: Any            # final TrainState (leaves with a leading seed axis)
+    state: Any            # final TrainState (leaves with a leading agent axis: setting * seeds + seed)
     program: Program
     out: Optional[str]
 
@@ -79,9 +82,9 @@ def atomic_write(path: str, data: bytes | str) -> None:
         raise
 
 
-def _csv_text(rows) -> str:
+def _csv_text(rows, swept=()) -> str:
     buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=CSV_COLUMNS, extrasaction="ignore")
+    writer = csv.DictWriter(buf, fieldnames=(*swept, *CSV_COLUMNS), extrasaction="ignore")
     writer.writeheader()
     writer.writerows(rows)
     return buf.getvalue()
@@ -135,12 +138,13 @@ def _device_memory_bytes() -> Optional[int]:
         return None
 
 
-def check_memory(cfg: Config, obs_size: int, act_size: int) -> None:
-    need = replay_bytes(cfg, obs_size, act_size)
+def check_memory(cfg: Config, obs_size: int, act_size: int, devices: int = 1) -> None:
+    need = replay_bytes(cfg, obs_size, act_size) // devices  # each device holds its agents' replays
     have = _device_memory_bytes()
     # The donated training state is held once, but XLA may keep one more copy around an update.
     if have is not None and 2 * need > have:
-        raise ConfigError("buffer_size", f"replay of {cfg.seeds} seeds x {cfg.buffer_size} transitions needs "
+        raise ConfigError("buffer_size", f"replay of {sweep_lib.num_agents(cfg) // devices} agents x {cfg.buffer_size} "
+                          f"transitions per device needs "
                           f"~{need / 2**30:.2f} GiB (x2 with the working copy) but the device has "
                           f"{have / 2**30:.2f} GiB free; lower --buffer-size or --seeds")
 
@@ -197,10 +201,11 @@ class Progress:
 
 # ---------------------------------------------------------------- summary
 def summarize(rows: list, seeds: int, wall_s: float) -> dict:
+    """Best and final evaluation returns over the seeds of `rows` (one setting's rows)."""
     per_seed_max, per_seed_final = [], []
     for s in range(seeds):
         # in evaluation order (eval_mode overlap reports some evaluations late: the final ones last)
-        returns = [r["eval_return"] for r in rows if r["seed"] == s and r["eval_return"] != ""]
+        returns = [r["eval_return"] for r in rows if int(r["seed"]) == s and r["eval_return"] != ""]
         per_seed_max.append(max(returns) if returns else float("nan"))
         per_seed_final.append(returns[-1] if returns else float("nan"))
     return {
@@ -215,10 +220,35 @@ def summarize(rows: list, seeds: int, wall_s: float) -> dict:
     }
 
 
-def _rows_from_metrics(m: dict, seeds: int, wall_s: float) -> list:
+def summarize_sweep(rows: list, cfg: Config, wall_s: float) -> dict:
+    """summary.json of a sweep: no mean over settings; "settings": one summary per grid point
+    (its swept values under "hparams"), in agent order; env_steps and wall_s of the whole run."""
+    settings = []
+    for point in sweep_lib.points(cfg):
+        key = tuple(float(v) for v in point.values())
+        own = [r for r in rows if sweep_lib.setting_of_row(r, cfg) == key]
+        s = summarize(own, cfg.seeds, wall_s)
+        settings.append({"hparams": point, **{k: v for k, v in s.items() if k != "wall_s"}})
+    return {"swept": [name for name, _ in cfg.sweep], "seeds": cfg.seeds, "settings": settings,
+            "env_steps": max((r["env_steps"] for r in rows), default=0), "wall_s": wall_s}
+
+
+def _agent_fields(cfg: Config) -> list:
+    """Per agent (setting * seeds + seed): (seed, {swept field: value}, label)."""
+    out = []
+    for point in sweep_lib.points(cfg):
+        for s in range(cfg.seeds):
+            out.append((s, point, sweep_lib.label(point)))
+    return out
+
+
+def _rows_from_metrics(m: dict, seeds: int, wall_s: float, agents=None) -> list:
+    """One row per agent; `agents` (`_agent_fields`) adds the swept columns, None: a plain run."""
     rows = []
-    for s in range(seeds):
-        row = {"seed": s, "env_steps": int(m["env_steps"][s]), "updates": int(m["updates"][s]),
+    for a in range(len(agents) if agents else seeds):
+        seed, point = (agents[a][0], sweep_lib.row_point(agents[a][1])) if agents else (a, {})
+        s = a
+        row = {**point, "seed": seed, "env_steps": int(m["env_steps"][s]), "updates": int(m["updates"][s]),
                "wall_s": round(wall_s, 3)}
         for name in ("eval_return", "eval_return_std", "train_return", *METRICS):
             row[name] = float(m[name][s])
@@ -231,20 +261,24 @@ def _rows_from_metrics(m: dict, seeds: int, wall_s: float) -> list:
     return rows
 
 
-def _drained_rows(program: Program, state, seeds: int, wall_s: float, last_ckpt: Optional[str]) -> list:
+def _drained_rows(program: Program, state, agents: list, wall_s: float, last_ckpt: Optional[str],
+                  layout: Optional[sharding.Layout] = None) -> list:
     """Rows of the evaluations in flight at the end of a run (eval_mode overlap), finished by
     `Program.drain`; oldest first. Training metrics are empty in these rows."""
-    means, stds, started = jax.device_get(jax.jit(jax.vmap(program.drain))(state))
+    drain = layout.jit(jax.vmap(program.drain)) if layout is not None else jax.jit(jax.vmap(program.drain))
+    means, stds, started = jax.device_get(drain(state))
     steps, updates = np.asarray(state.env_steps), np.asarray(state.updates)
     rows = []
     for c in range(started.shape[1]):
-        for s in range(seeds):
+        for s in range(len(agents)):
+            seed, point, label = agents[s]
             if started[s, c] < 0:
                 continue
             if not math.isfinite(float(means[s, c])):
-                raise NonFiniteError("eval_return", s, int(started[s, c]), last_ckpt)
+                raise NonFiniteError("eval_return", seed, int(started[s, c]), last_ckpt, label)
             row = {name: "" for name in CSV_COLUMNS}
-            row.update(seed=s, env_steps=int(steps[s]), updates=int(updates[s]), wall_s=round(wall_s, 3),
+            row.update(sweep_lib.row_point(point))
+            row.update(seed=seed, env_steps=int(steps[s]), updates=int(updates[s]), wall_s=round(wall_s, 3),
                        eval_return=float(means[s, c]), eval_return_std=float(stds[s, c]),
                        eval_env_steps=int(started[s, c]))
             rows.append(row)
@@ -252,7 +286,7 @@ def _drained_rows(program: Program, state, seeds: int, wall_s: float, last_ckpt:
 
 
 def _nonfinite(m: dict) -> Optional[tuple[str, int, int]]:
-    """(quantity, seed, env_step) of the first non-finite quantity of this segment, if any."""
+    """(quantity, agent, env_step) of the first non-finite quantity of this segment, if any."""
     nf = np.asarray(m["nonfinite"])  # [S, W]
     found = []
     for s in range(nf.shape[0]):
@@ -273,10 +307,14 @@ def _nonfinite(m: dict) -> Optional[tuple[str, int, int]]:
 # ---------------------------------------------------------------- the run
 def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bool = True, stream=None) -> Result:
     cfg = validate(cfg)
+    agents = _agent_fields(cfg)
+    n_devices = sharding.resolve_devices(cfg.devices, len(agents))
     meta = prepare_out(cfg, resume, overwrite)
     program = Program(cfg)  # builds the environment (cheap; MJX models compile later, in jit)
-    check_memory(cfg, program.obs_size, program.act_size)
+    check_memory(cfg, program.obs_size, program.act_size, n_devices)
     jax.config.update("jax_default_matmul_precision", cfg.matmul_precision)
+    layout = sharding.Layout(n_devices)
+    swept = sweep_lib.columns(cfg)
 
     out = cfg.out
     mngr = None
@@ -287,21 +325,27 @@ def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bo
         atomic_write(os.path.join(out, "config.json"), json.dumps(cfg.to_dict(), indent=2))
         mngr = ckpt.manager(os.path.join(out, "checkpoints"), cfg.keep)
 
-    keys = seed_keys(cfg)
-    init = jax.jit(jax.vmap(program.init))
-    segment = jax.jit(jax.vmap(program.segment, in_axes=(0, None)), donate_argnums=0)
+    # Every agent (setting x seed) gets its seed's key and, in a sweep, its setting's hyperparameters
+    # as traced inputs, sharded over the devices. A plain run keeps them compile-time constants: the
+    # program of before sweeps, bit for bit (traced values give the same training up to float
+    # rounding in XLA's fusions: tests/test_sweep.py).
+    keys = layout.put(sweep_lib.agent_keys(cfg))
+    hparams = layout.put(sweep_lib.agent_hparams(program, cfg)) if swept else None
+    init = layout.jit(jax.vmap(program.init))
+    segment = layout.jit(jax.vmap(program.segment, in_axes=(0, None, 0)), replicated=(1,), donate=(0,))
 
     rows: list = []
     wall_before = 0.0
     if meta is not None:
-        template = jax.eval_shape(init, keys)
+        template = layout.abstract(jax.eval_shape(init, keys, hparams))
         try:
             state, meta = ckpt.restore(os.path.join(out, "checkpoints"), template)
         except ckpt.CheckpointError as err:
             raise ConfigError("resume", str(err)) from None
+        state = layout.put(state)
         rows, wall_before = meta["rows"], float(meta["wall_s"])
     else:
-        state = init(keys)
+        state = init(keys, hparams)
 
     t0 = time.perf_counter()
     wall = lambda: wall_before + time.perf_counter() - t0
@@ -313,17 +357,18 @@ def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bo
     ckpt_every = cfg.checkpoint_every or cfg.eval_every
 
     while done_steps < cfg.steps:
-        state, m = segment(state, program.analyse_now(done_steps + cfg.eval_every))
+        state, m = segment(state, program.analyse_now(done_steps + cfg.eval_every), hparams)
         m = jax.device_get(m)  # the only host sync: once per segment
         bad = _nonfinite(m)
         if bad is not None:
-            raise NonFiniteError(bad[0], bad[1], bad[2], last_ckpt)
+            seed, _, label = agents[bad[1]]
+            raise NonFiniteError(bad[0], seed, bad[2], last_ckpt, label)
         done_steps = int(m["env_steps"][0])
-        rows.extend(_rows_from_metrics(m, cfg.seeds, wall()))
+        rows.extend(_rows_from_metrics(m, cfg.seeds, wall(), agents if swept else None))
         returns = np.asarray(m["eval_return"])
         bar.update(done_steps, float(returns.mean()), float(returns.std()), wall())
         if out is not None:
-            atomic_write(os.path.join(out, "metrics.csv"), _csv_text(rows))
+            atomic_write(os.path.join(out, "metrics.csv"), _csv_text(rows, swept))
             if done_steps % ckpt_every == 0 or done_steps >= cfg.steps:
                 save_policy(out, state.params["policy"])
                 ckpt.save(mngr, done_steps, state, {
@@ -331,10 +376,10 @@ def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bo
                 last_ckpt = os.path.join(out, "checkpoints", str(done_steps))
 
     if cfg.eval_mode == "overlap":  # the evaluations still in flight, finished here
-        rows.extend(_drained_rows(program, state, cfg.seeds, wall(), last_ckpt))
+        rows.extend(_drained_rows(program, state, agents, wall(), last_ckpt, layout))
         if out is not None:
-            atomic_write(os.path.join(out, "metrics.csv"), _csv_text(rows))
-    summary = summarize(rows, cfg.seeds, wall())
+            atomic_write(os.path.join(out, "metrics.csv"), _csv_text(rows, swept))
+    summary = summarize_sweep(rows, cfg, wall()) if swept else summarize(rows, cfg.seeds, wall())
     summary["policy_params"] = count_params(jax.tree_util.tree_map(lambda x: x[0], state.params["policy"]))
     if out is not None:
         atomic_write(os.path.join(out, "summary.json"), json.dumps(summary, indent=2))
@@ -415,7 +460,7 @@ def load_all(run_dir: str):
     """(Program, policy parameters of every seed, leaves with a leading seed axis) of a run folder."""
     cfg = _run_config(run_dir)
     program = Program(cfg)
-    template = jax.vmap(lambda k: program.policy.init(k, program.obs_size))(seed_keys(cfg))
+    template = jax.vmap(lambda k: program.policy.init(k, program.obs_size))(sweep_lib.agent_keys(cfg))
     with open(os.path.join(os.fspath(run_dir), "policy.msgpack"), "rb") as f:
         data = f.read()
     mismatch = None
@@ -436,11 +481,18 @@ def load_all(run_dir: str):
     return program, jax.tree_util.tree_map(jnp.asarray, params)
 
 
-def load(run_dir: str, seed: int = 0) -> Agent:
+def load(run_dir: str, seed: int = 0, setting: int = 0) -> Agent:
+    """The policy of `seed` (of sweep setting number `setting`, in the order of summary.json's
+    "settings"; 0 for a plain run)."""
     cfg = _run_config(run_dir)  # cheap checks first: no policy is built for a bad run_dir or seed
     try:
         seed = _checks.check_int(seed, "seed", 0, cfg.seeds - 1)
     except ValueError as err:
         raise ValueError(f"{err} (this run trained {cfg.seeds} seed{'s' if cfg.seeds != 1 else ''})") from None
+    settings = sweep_lib.num_settings(cfg)
+    try:
+        setting = _checks.check_int(setting, "setting", 0, settings - 1)
+    except ValueError as err:
+        raise ValueError(f"{err} (this run trained {settings} sweep setting{'s' if settings != 1 else ''})") from None
     program, params = load_all(run_dir)
-    return Agent(program, jax.tree_util.tree_map(lambda x: x[seed], params))
+    return Agent(program, jax.tree_util.tree_map(lambda x: x[setting * cfg.seeds + seed], params))

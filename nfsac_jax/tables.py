@@ -62,16 +62,36 @@ def summary_from_metrics(folder: str, wall_s: float = float("nan")) -> tuple[dic
 
     with open(os.path.join(folder, "config.json")) as f:
         config = json.load(f)
+    from nfsac_jax.sweep import column
+
+    names = [column(n) for n in config.get("sweep") or {}]
     rows, evaluated = [], 0
-    for seed, seed_rows in read_metrics(folder).items():
+    for seed, seed_rows in read_metrics(folder, by_agent=True).items():
         for r in seed_rows:
             scored = math.isfinite(r["eval_return"])
             if scored:  # eval_mode overlap reports an evaluation after its policy's step
                 evaluated = max(evaluated, int(r.get("eval_env_steps", r["env_steps"])))
-            rows.append({"seed": seed, "env_steps": int(r["env_steps"]),
+            rows.append({**{n: r[n] for n in names}, "seed": int(r["seed"]), "env_steps": int(r["env_steps"]),
                          "eval_return": r["eval_return"] if scored else ""})
+    if names:  # a sweep: per setting, never one mean over settings (runner.summarize_sweep)
+        from nfsac_jax.config import Config
+        from nfsac_jax.runner import summarize_sweep
+
+        cfg = Config(seeds=int(config["seeds"]), sweep=tuple((n, tuple(v)) for n, v in config["sweep"].items()))
+        summary = dict(summarize_sweep(rows, cfg, wall_s), policy_params=config.get("policy_params"))
+        return summary, evaluated
     summary = dict(summarize(rows, int(config["seeds"]), wall_s=wall_s), policy_params=config.get("policy_params"))
     return summary, evaluated
+
+
+def _cell(s: dict) -> str:
+    """mean +- std of the best returns; a sweep's cell lists every setting's (never one mean)."""
+    if "settings" in s:
+        from nfsac_jax.sweep import label
+
+        return "<br>".join(f"{label(p['hparams'])}: {p['max_eval_return_mean']:.0f} +- {p['max_eval_return_std']:.0f}"
+                           for p in s["settings"])
+    return f"{s['max_eval_return_mean']:.0f} +- {s['max_eval_return_std']:.0f}"
 
 
 def _rows_of(table):
@@ -106,14 +126,22 @@ def build(table: str, roots, protocol: str = "fast") -> tuple[str, str, list[dic
                 cells.append("-")
                 continue
             s = _summary_of(folder)
-            cell = f"{s['max_eval_return_mean']:.0f} +- {s['max_eval_return_std']:.0f}"
+            cell = _cell(s)
             if not s["finished"] and not s["evaluated_steps"]:  # started, nothing evaluated yet
                 cell = f"- (unfinished: {s['env_steps'] / 1000:.0f}k steps, no evaluation yet)"
             elif not s["finished"]:
                 cell += (f" (unfinished: {s['env_steps'] / 1000:.0f}k steps, "
                          f"evaluated to {s['evaluated_steps'] / 1000:.0f}k)")
             cells.append(cell)
-            rec[f"{head}_mean"], rec[f"{head}_std"] = s["max_eval_return_mean"], s["max_eval_return_std"]
+            if "settings" in s:  # a sweep: one mean +- std per setting
+                from nfsac_jax.sweep import label
+
+                for point in s["settings"]:
+                    tag = label(point["hparams"]).replace(", ", " ")
+                    rec[f"{head} {tag}_mean"] = point["max_eval_return_mean"]
+                    rec[f"{head} {tag}_std"] = point["max_eval_return_std"]
+            else:
+                rec[f"{head}_mean"], rec[f"{head}_std"] = s["max_eval_return_mean"], s["max_eval_return_std"]
             rec[f"{head}_steps"], rec[f"{head}_finished"] = s["env_steps"], s["finished"]
             params[agent] = s.get("policy_params")
         if ratio:

@@ -162,3 +162,34 @@ def test_rebuild_runs_from_archived_csv_feeds_the_table(tmp_path):
     assert rebuild_runs.main([str(tmp_path / "out2"), str(archive / "missing.csv")]) == 2
     assert rebuild_runs.main([str(tmp_path / "out2"), str(csv_path), str(bad)]) == 2  # checked before writing
     assert not (tmp_path / "out2").exists()
+
+
+def test_sweep_run_is_tabled_and_drawn_per_setting(tmp_path):
+    # a sweep folder (alpha 0.1 and 0.2, 2 seeds each): never one mean over settings
+    from nfsac_jax.plots import curve_series
+    from nfsac_jax.tables import summary_from_metrics
+
+    root = str(tmp_path)
+    d = os.path.join(root, "hopper-sac-fast")
+    os.makedirs(d)
+    json.dump({"preset": "hopper-sac-fast", "env": "hopper", "policy": "gaussian", "flows": 0, "seeds": 2,
+               "sweep": {"alpha": [0.1, 0.2]}}, open(os.path.join(d, "config.json"), "w"))
+    best = {(0.1, 0): 1000.0, (0.1, 1): 1200.0, (0.2, 0): 3000.0, (0.2, 1): 3400.0}
+    with open(os.path.join(d, "metrics.csv"), "w") as f:
+        f.write("sweep_alpha,seed,env_steps,eval_return\n")
+        for i in range(1, 9):
+            for (alpha, seed), r in best.items():
+                f.write(f"{alpha},{seed},{i * 10240},{r * i / 8}\n")
+    summary, evaluated = summary_from_metrics(d)  # unfinished: read from metrics.csv
+    assert evaluated == 8 * 10240 and "max_eval_return_mean" not in summary
+    assert [(s["hparams"], s["max_eval_return_mean"], s["max_eval_return_std"]) for s in summary["settings"]] == \
+        [({"alpha": 0.1}, 1100.0, 100.0), ({"alpha": 0.2}, 3200.0, 200.0)]
+    md, _, records = build("mujoco", [root], "fast")
+    row = [line for line in md.splitlines() if line.startswith("| hopper")][0]
+    assert "alpha=0.1: 1100 +- 100<br>alpha=0.2: 3200 +- 200" in row
+    rec = [r for r in records if r["task"] == "hopper"][0]
+    assert rec["SAC alpha=0.2_mean"] == 3200.0
+    series = curve_series([d])
+    assert [label.split("(")[1].split(",")[:2] for label, *_ in series] == \
+        [["hopper-sac-fast", " alpha=0.1"], ["hopper-sac-fast", " alpha=0.2"]]
+    assert series[1][2][-1] == pytest.approx(3200.0)  # mean of that setting's seeds only
