@@ -12,6 +12,7 @@ BENCHMARKS = {
     "flows": "nfsac_jax.bench.flows",    # jitted forward+log-det of flow chains vs one affine bijector
     "update": "nfsac_jax.bench.update",  # one SAC-NF update vs one Gaussian SAC update (CPU)
     "gpu": "nfsac_jax.bench.gpu",        # our SAC / SAC-NF vs Brax SAC on MJX hopper, one GPU
+    "sweep": "nfsac_jax.bench.sweep",    # a sweep's cost per agent vs seeds alone (CPU)
 }
 
 

@@ -1,0 +1,67 @@
+"""A sweep's cost per agent vs seeds alone at the same agent count (`nfsac bench sweep`).
+
+Three programs of the same agent count on one device, each a jit(vmap(segment)) timed per
+segment after a warm-up (compile) call, in interleaved rounds (the machine may be shared):
+    seeds_const   N seeds, hyperparameters as compile-time constants (the program before sweeps)
+    seeds         N seeds, hyperparameters as traced inputs (what `nfsac train` runs now)
+    sweep         the grid of --alphas x N/len(alphas) seeds, traced (one program)
+Reported: median seconds per segment and per agent-segment, and the ratios to seeds_const.
+"""
+from __future__ import annotations
+
+import argparse
+import time
+
+import jax
+import numpy as np
+
+
+def run(argv: list[str]) -> dict:
+    from nfsac_jax import sweep as sweep_lib
+    from nfsac_jax.config import ConfigError, resolve, validate
+    from nfsac_jax.trainer import Program
+
+    p = argparse.ArgumentParser(prog="nfsac bench sweep")
+    p.add_argument("--preset", default="four_goals-sacnf")
+    p.add_argument("--agents", type=int, default=8)
+    p.add_argument("--alphas", default="0.02,0.05,0.1,0.2")
+    p.add_argument("--eval-every", type=int, default=500)
+    p.add_argument("--segments", type=int, default=3, help="timed segments per round")
+    p.add_argument("--rounds", type=int, default=3)
+    args = p.parse_args(argv)
+    alphas = [float(a) for a in args.alphas.split(",")]
+    if args.agents % len(alphas):
+        raise ConfigError("agents", f"{args.agents} agents do not divide over {len(alphas)} alphas")
+    base = dict(steps=args.eval_every * (1 + args.segments * args.rounds), eval_every=args.eval_every,
+                start_steps=100, analysis_every=0)
+    plain = validate(resolve(args.preset, seeds=args.agents, **base))
+    swept = validate(resolve(args.preset, seeds=args.agents // len(alphas), sweep={"alpha": alphas}, **base))
+    program = Program(plain)
+
+    def build(cfg, traced):
+        seg = jax.jit(jax.vmap(program.segment, in_axes=(0, None, 0 if traced else None)), donate_argnums=0)
+        keys = sweep_lib.agent_keys(cfg)
+        hp = sweep_lib.agent_hparams(program, cfg) if traced else None
+        state = jax.jit(jax.vmap(program.init, in_axes=(0, 0 if traced else None)))(keys, hp)
+        t = time.perf_counter()
+        state, m = seg(state, False, hp)
+        jax.block_until_ready(m)
+        return {"seg": seg, "state": state, "hp": hp, "compile_s": time.perf_counter() - t, "times": []}
+
+    runs = {"seeds_const": build(plain, False), "seeds": build(plain, True), "sweep": build(swept, True)}
+    for _ in range(args.rounds):
+        for r in runs.values():
+            for _ in range(args.segments):
+                t = time.perf_counter()
+                r["state"], m = r["seg"](r["state"], False, r["hp"])
+                jax.block_until_ready(m)
+                r["times"].append(time.perf_counter() - t)
+    out = {"preset": args.preset, "agents": args.agents, "alphas": alphas, "eval_every": args.eval_every,
+           "num_envs": plain.num_envs, "updates_per_iter": plain.updates_per_iter,
+           "timed_segments": args.segments * args.rounds, "devices": str(jax.devices()[0].platform), "rows": {}}
+    ref = float(np.median(runs["seeds_const"]["times"]))
+    for name, r in runs.items():
+        med = float(np.median(r["times"]))
+        out["rows"][name] = {"s_per_segment": med, "s_per_agent_segment": med / args.agents,
+                             "vs_seeds_const": med / ref, "first_call_s": r["compile_s"]}
+    return out
