@@ -118,6 +118,8 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--resume", action="store_true", help="continue the run in --out from its latest checkpoint")
     train.add_argument("--overwrite", action="store_true", help="replace a non-empty --out folder")
     train.add_argument("--quiet", action="store_true", help="no progress output")
+    train.add_argument("--tensorboard", action="store_true",
+                       help="also write metrics.csv as TensorBoard scalars (RUN/tensorboard/) after every segment")
     fig = sub.add_parser("figure", help="draw the paper's figures from run folders")
     fig.add_argument("kind", help="four_goals | pitfall | curves | all (scan folders for runs)")
     fig.add_argument("runs", nargs="+", help="run folders (for all: folders to scan)")
@@ -173,7 +175,8 @@ def _cmd_train(args) -> int:
     from nfsac_jax.runner import NonFiniteError, run
 
     try:  # run() checks the output folder and the memory before anything compiles
-        result = run(cfg, resume=args.resume, overwrite=args.overwrite, progress=not args.quiet)
+        result = run(cfg, resume=args.resume, overwrite=args.overwrite, progress=not args.quiet,
+                     tensorboard=args.tensorboard)
     except ConfigError as err:
         return _bad(str(err))
     except NonFiniteError as err:

@@ -35,6 +35,7 @@ from nfsac_jax import checkpoint as ckpt
 from nfsac_jax import sharding
 from nfsac_jax import sweep as sweep_lib
 from nfsac_jax.analysis import count_params
+from nfsac_jax.tensorboard import write_run as write_tensorboard
 from nfsac_jax.config import RESUMABLE_FIELDS, Config, ConfigError, replay_bytes, validate
 from nfsac_jax.trainer import METRICS, WATCHED, Program, seed_keys
 
@@ -305,7 +306,8 @@ def _nonfinite(m: dict) -> Optional[tuple[str, int, int]]:
 
 
 # ---------------------------------------------------------------- the run
-def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bool = True, stream=None) -> Result:
+def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bool = True, stream=None,
+        tensorboard: bool = False) -> Result:
     cfg = validate(cfg)
     agents = _agent_fields(cfg)
     n_devices = sharding.resolve_devices(cfg.devices, len(agents))
@@ -369,6 +371,8 @@ def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bo
         bar.update(done_steps, float(returns.mean()), float(returns.std()), wall())
         if out is not None:
             atomic_write(os.path.join(out, "metrics.csv"), _csv_text(rows, swept))
+            if tensorboard:  # host side, from the CSV just written (nfsac_jax/tensorboard.py)
+                write_tensorboard(out)
             if done_steps % ckpt_every == 0 or done_steps >= cfg.steps:
                 save_policy(out, state.params["policy"])
                 ckpt.save(mngr, done_steps, state, {
@@ -379,6 +383,8 @@ def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bo
         rows.extend(_drained_rows(program, state, agents, wall(), last_ckpt, layout))
         if out is not None:
             atomic_write(os.path.join(out, "metrics.csv"), _csv_text(rows, swept))
+            if tensorboard:  # host side, from the CSV just written (nfsac_jax/tensorboard.py)
+                write_tensorboard(out)
     summary = summarize_sweep(rows, cfg, wall()) if swept else summarize(rows, cfg.seeds, wall())
     summary["policy_params"] = count_params(jax.tree_util.tree_map(lambda x: x[0], state.params["policy"]))
     if out is not None:

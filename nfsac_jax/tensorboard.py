@@ -26,16 +26,14 @@ def write_run(run_dir: str) -> list[str]:
     """(Re)write RUN/tensorboard/seed_N/ from RUN/metrics.csv; returns the seed folders written."""
     from tensorboardX import SummaryWriter
 
-    from nfsac_jax.plots import read_metrics
-
     if not os.path.isfile(os.path.join(run_dir, "metrics.csv")):
         raise FileNotFoundError(f"run_dir: {run_dir!r} has no metrics.csv")
     root = os.path.join(run_dir, FOLDER)
     tmp = root + ".tmp"
     shutil.rmtree(tmp, ignore_errors=True)
     written = []
-    for seed, rows in sorted(read_metrics(run_dir).items()):
-        folder = os.path.join(tmp, f"seed_{seed}")
+    for name, rows in sorted(_groups(run_dir).items()):
+        folder = os.path.join(tmp, name)
         with SummaryWriter(logdir=folder, flush_secs=3600) as writer:
             for r in rows:
                 for name, value in r.items():
@@ -45,13 +43,31 @@ def write_run(run_dir: str) -> list[str]:
                     if not math.isfinite(step):
                         continue
                     writer.add_scalar(name, value, global_step=int(step))
-        written.append(os.path.join(root, f"seed_{seed}"))
+        written.append(os.path.join(root, name))
     shutil.rmtree(root, ignore_errors=True)
     if os.path.isdir(tmp):
         os.replace(tmp, root)
     else:  # no rows yet
         os.makedirs(root, exist_ok=True)
     return written
+
+
+def _groups(run_dir: str) -> dict[str, list[dict]]:
+    """Rows of metrics.csv by agent: "seed_N", or "sweep_alpha=0.1,seed_N" in a sweep (its
+    sweep_FIELD columns); cells as floats, NaN where empty; cut lines skipped."""
+    import csv
+
+    groups: dict[str, list[dict]] = {}
+    with open(os.path.join(run_dir, "metrics.csv")) as f:
+        for row in csv.DictReader(f):
+            try:
+                values = {k: float(v) if v != "" else math.nan for k, v in row.items() if not k.startswith("sweep_")}
+                seed = int(row["seed"])
+            except (TypeError, ValueError):
+                continue
+            setting = [f"{k}={row[k]}" for k in sorted(row) if k.startswith("sweep_")]
+            groups.setdefault(",".join(setting + [f"seed_{seed}"]), []).append(values)
+    return groups
 
 
 def _records(path: str):

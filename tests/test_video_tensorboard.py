@@ -100,3 +100,20 @@ def test_tensorboard_event_files_read_back_the_csv(tmp_path, capsys):
     assert len(os.listdir(run / "tensorboard" / "seed_0")) == 1
     assert main(["tensorboard", str(tmp_path / "nothing")]) == 2
     assert "runs:" in capsys.readouterr().err
+
+
+def test_train_tensorboard_flag_writes_the_csv_values(tmp_path):
+    """`nfsac train --tensorboard`: event files written from the host loop equal metrics.csv."""
+    from nfsac_jax.plots import read_metrics
+    from nfsac_jax.tensorboard import read_scalars
+
+    out = str(tmp_path / "r")
+    # test_cli.py's tiny run (same program: the session's compile cache serves it)
+    argv = ["train", "--steps", "100", "--eval-every", "100", "--seeds", "1", "--quiet", "--batch-size", "16",
+            "--buffer-size", "200", "--start-steps", "20", "--critic-hidden", "8", "--eval-episodes", "1",
+            "--out", out, "--tensorboard"]
+    assert main(argv) == 0
+    rows = read_metrics(out)[0]
+    got = read_scalars(os.path.join(out, "tensorboard", "seed_0"))
+    assert got["eval_return"] == [(int(r["eval_env_steps"]), pytest.approx(r["eval_return"])) for r in rows]
+    assert got["q_loss"] == [(int(r["env_steps"]), pytest.approx(r["q_loss"])) for r in rows]
