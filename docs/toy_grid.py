@@ -1,0 +1,170 @@
+"""The toy grid of issue #21: where does SAC-NF's multimodality claim hold?
+
+    python docs/toy_grid.py [--tasks four_goals,pitfall] [--jobs 4] [--csv-dir docs/toy_grid]
+                            [--runs runs/toy_grid] [--deadline-s 0] [--only NAME,...]
+
+For each task: SAC-NF over alpha x flow kind x number of flows, and Gaussian SAC over the same
+alphas and with --autotune, each setting one training program of 5 vmapped seeds at the paper's toy
+settings (the task's presets, experiments/toy.py, with only the grid's fields changed). After
+training, the per-seed measures of nfsac_jax.toy_metrics: goals reached per seed and the gap
+statistic's best k at the start state and on the way (four_goals), goal / pit / strip shares per
+seed (pitfall). One CSV row per setting, appended (and flushed) as soon as it finishes, to
+CSV_DIR/TASK.csv; settings already in the CSV are skipped, so a rerun resumes the grid.
+`--jobs N` trains N settings at once in N processes (each pinned to one XLA CPU thread);
+`--deadline-s S` submits no new setting after S seconds (those running finish).
+"""
+from __future__ import annotations
+
+import argparse
+import concurrent.futures as cf
+import csv
+import multiprocessing
+import os
+import platform
+import sys
+import time
+
+ALPHAS = (0.05, 0.2, 0.5, 1.0)
+KINDS = ("radial", "planar", "iaf")
+FLOW_COUNTS = (4, 2, 8)  # the paper's 4 first, so a cut-short grid has it
+TASKS = ("four_goals", "pitfall")
+
+FIELDS = ("task", "setting", "policy", "flows", "alpha", "autotune", "seeds", "steps",
+          "goals_reached_per_seed", "goals_reached_mean", "seeds_with_3_goals",
+          "best_k_start_per_seed", "seeds_multimodal_start", "best_k_way_per_seed",
+          "goal_share_per_seed", "pit_share_per_seed", "strip_share_per_seed", "elsewhere_share_per_seed",
+          "max_eval_return_mean", "train_wall_s", "measure_wall_s", "machine")
+
+
+def settings(task: str) -> list[dict]:
+    """Every setting of one task, SAC first, then SAC-NF by flow count (4, 2, 8), kind, alpha."""
+    out = [dict(name=f"{task}-sac-a{a:g}", preset=f"{task}-sac", alpha=a, autotune=False) for a in ALPHAS]
+    out.append(dict(name=f"{task}-sac-autotune", preset=f"{task}-sac", alpha=1.0, autotune=True))
+    for n in FLOW_COUNTS:
+        for kind in KINDS:
+            for a in ALPHAS:
+                out.append(dict(name=f"{task}-{kind}{n}-a{a:g}", preset=f"{task}-sacnf", policy=kind, flows=n,
+                                alpha=a, autotune=False))
+    return out
+
+
+def _joined(values, fmt="{}") -> str:
+    return " ".join(fmt.format(v) for v in values)
+
+
+def machine() -> str:
+    import jax
+
+    return f"{platform.node()} {os.cpu_count()} cpus, jax {jax.__version__} {jax.default_backend()}"
+
+
+def run_setting(task: str, setting: dict, runs_dir: str) -> dict:
+    """Train one setting (one program, 5 vmapped seeds) and measure it; returns its CSV row."""
+    from nfsac_jax import toy_metrics
+    from nfsac_jax.config import resolve
+    from nfsac_jax.runner import run
+
+    overrides = {k: v for k, v in setting.items() if k in ("policy", "flows", "alpha", "autotune")}
+    out = os.path.join(runs_dir, task, setting["name"])
+    cfg = resolve(setting["preset"], out=out, **overrides)
+    t0 = time.perf_counter()
+    result = run(cfg, overwrite=True, progress=False)
+    t1 = time.perf_counter()
+    rep = toy_metrics.seed_report(result.program, result.state.params["policy"], task)
+    t2 = time.perf_counter()
+    ks = rep["best_k_per_seed"]
+    row = dict(task=task, setting=setting["name"], policy=cfg.policy, flows=cfg.flows, alpha=cfg.alpha,
+               autotune=cfg.autotune, seeds=cfg.seeds, steps=cfg.steps,
+               best_k_start_per_seed=_joined(k[0] for k in ks),
+               seeds_multimodal_start=sum(k[0] >= 2 for k in ks),
+               best_k_way_per_seed=_joined("/".join(str(v) for v in k[1:]) for k in ks),
+               max_eval_return_mean=round(result.summary["max_eval_return_mean"], 3),
+               train_wall_s=round(t1 - t0, 1), measure_wall_s=round(t2 - t1, 1), machine=machine())
+    if task == "four_goals":
+        goals = rep["goals_reached_per_seed"]
+        row.update(goals_reached_per_seed=_joined(goals), goals_reached_mean=sum(goals) / len(goals),
+                   seeds_with_3_goals=sum(g >= 3 for g in goals))
+    else:
+        for o in toy_metrics.PITFALL_OUTCOMES:
+            row[f"{o}_share_per_seed"] = _joined(rep[f"{o}_share_per_seed"], "{:.2f}")
+    return row
+
+
+def done_settings(path: str) -> set:
+    if not os.path.exists(path):
+        return set()
+    with open(path) as f:
+        return {r["setting"] for r in csv.DictReader(f) if r.get("machine")}  # a cut line has no machine
+
+
+def append_row(path: str, row: dict) -> None:
+    new = not os.path.exists(path) or os.path.getsize(path) == 0
+    with open(path, "a", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=FIELDS)
+        if new:
+            writer.writeheader()
+        writer.writerow({k: row.get(k, "") for k in FIELDS})
+        f.flush()
+        os.fsync(f.fileno())
+
+
+def _bad(message: str) -> int:
+    print(f"toy_grid: error: {message}", file=sys.stderr)
+    return 2
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--tasks", default=",".join(TASKS))
+    parser.add_argument("--jobs", type=int, default=1)
+    parser.add_argument("--csv-dir", default=os.path.join(os.path.dirname(os.path.abspath(__file__)), "toy_grid"))
+    parser.add_argument("--runs", default="runs/toy_grid")
+    parser.add_argument("--deadline-s", type=float, default=0.0, help="submit nothing new after S seconds (0: none)")
+    parser.add_argument("--only", help="comma-separated setting names (default: the whole grid)")
+    args = parser.parse_args(argv)
+    tasks = [t for t in args.tasks.split(",") if t]
+    if not tasks or any(t not in TASKS for t in tasks):
+        return _bad(f"tasks: got {args.tasks!r}; allowed: comma-separated {', '.join(TASKS)}")
+    if args.jobs < 1:
+        return _bad(f"jobs: must be an integer >= 1, got {args.jobs}")
+    os.makedirs(args.csv_dir, exist_ok=True)
+    only = set(args.only.split(",")) if args.only else None
+    todo = []
+    for task in tasks:
+        path = os.path.join(args.csv_dir, f"{task}.csv")
+        finished = done_settings(path)
+        todo += [(task, s, path) for s in settings(task)
+                 if s["name"] not in finished and (only is None or s["name"] in only)]
+    print(f"toy_grid: {len(todo)} settings to run, {args.jobs} at once", flush=True)
+    # one XLA CPU thread per process: N small programs side by side use N cores better than one
+    # program spread thin (the toy networks are far too small for intra-op parallelism)
+    os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1")
+    t0 = time.perf_counter()
+    ctx = multiprocessing.get_context("spawn")  # JAX is not fork-safe
+    with cf.ProcessPoolExecutor(max_workers=args.jobs, mp_context=ctx) as pool:
+        pending, queue = {}, list(todo)
+        while queue or pending:
+            while queue and len(pending) < args.jobs and not (args.deadline_s and time.perf_counter() - t0 > args.deadline_s):
+                task, s, path = queue.pop(0)
+                pending[pool.submit(run_setting, task, s, args.runs)] = (s["name"], path)
+            if not pending:
+                break
+            finished, _ = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
+            for fut in finished:
+                name, path = pending.pop(fut)
+                try:
+                    row = fut.result()
+                except Exception as err:  # one failed setting must not lose the others
+                    print(f"toy_grid: {name} failed: {type(err).__name__}: {err}", flush=True)
+                    continue
+                append_row(path, row)
+                print(f"toy_grid: {name} done ({row['train_wall_s']}s train, {row['measure_wall_s']}s measure) "
+                      f"at {time.perf_counter() - t0:.0f}s", flush=True)
+    left = len(queue)
+    print(f"toy_grid: finished in {time.perf_counter() - t0:.0f}s; {left} settings not started", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    sys.exit(main())

@@ -1,0 +1,170 @@
+"""Per-seed measures of the toy tasks: what one trained policy does, seed by seed.
+
+Pooling the seeds of a run hides whether one policy is multimodal: five seeds that each settled on
+one goal look, pooled, like an agent that visits all four (docs/TOY.md). Everything here is per seed.
+
+four_goals: a goal is *reached* by a seed when at least `GOAL_MIN_SHARE` (5%) of its sampled
+    episodes (100 by default) end within `GOAL_RADIUS` (0.25) of it; `goals_reached` counts them
+    (0 to 4). The goals are 1 apart on the axes, so the 0.25 discs never overlap.
+pitfall: each sampled episode gets exactly one outcome, in this order of precedence:
+    "pit"       it entered the pit (the pit terminates the episode; without termination, any visit),
+    "goal"      it entered the goal region (x <= goal_x_max) and never the pit,
+    "strip"     neither, and its last position is in the local strip (x >= strip_x_min),
+    "elsewhere" the rest (e.g. stopped in a corridor).
+modes: the gap statistic's best k (k = 1..10, `analysis.gap_statistic`) over `MODE_SAMPLES` (1,000)
+    actions sampled from pi(.|s) before tanh (the distribution the flows shape; a Gaussian policy is
+    exactly Gaussian there, best k 1 up to the statistic's noise), at the start state and at the
+    states the seed's deterministic policy visits after `WAY_STEPS[task]` steps ("on the way").
+
+Reads trained parameters only; never trains. All seeds roll out in one vmapped, compiled call.
+"""
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from nfsac_jax import analysis
+
+GOAL_RADIUS = 0.25
+GOAL_MIN_SHARE = 0.05
+EPISODES = 100
+MODE_SAMPLES = 1000
+MODE_KS = tuple(range(1, 11))
+# steps after the start at which the deterministic episode's state is probed: four_goals' goals are
+# 5 steps away, so 1-3 are on the way; pitfall's safe path goes ~9 steps to a wall, then ~17 along it
+WAY_STEPS = {"four_goals": (1, 2, 3), "pitfall": (3, 9, 17)}
+PITFALL_OUTCOMES = ("goal", "pit", "strip", "elsewhere")
+
+
+# ---------------------------------------------------------------- pure counters (numpy, no policy)
+def episode_ends(obs, alive) -> np.ndarray:
+    """Last alive position of every episode: obs [..., T+1, >=2], alive [..., T+1] -> [..., 2]."""
+    obs, alive = np.asarray(obs), np.asarray(alive, bool)
+    last = np.maximum(alive.sum(-1) - 1, 0)
+    return np.take_along_axis(obs[..., :2], last[..., None, None], axis=-2)[..., 0, :]
+
+
+def goal_counts(ends, goals, radius: float = GOAL_RADIUS) -> np.ndarray:
+    """Episodes ending within `radius` of each goal: ends [n, 2], goals [G, 2] -> int [G]."""
+    ends, goals = np.asarray(ends, np.float64).reshape(-1, 2), np.asarray(goals, np.float64)
+    near = np.linalg.norm(ends[:, None, :] - goals[None], axis=-1) <= radius
+    return near.sum(0).astype(int)
+
+
+def goals_reached(ends, goals, radius: float = GOAL_RADIUS, min_share: float = GOAL_MIN_SHARE) -> int:
+    """Number of goals at which at least `min_share` of the episodes (ends [n, 2]) end."""
+    n = len(np.asarray(ends).reshape(-1, 2))
+    if n == 0:
+        return 0
+    return int((goal_counts(ends, goals, radius) >= min_share * n - 1e-9).sum())
+
+
+def pitfall_outcome(positions, env) -> str:
+    """The outcome of one episode, positions [T, 2] up to its last alive state (see module doc)."""
+    pos = np.asarray(positions, np.float32).reshape(-1, 2)
+    if len(pos) == 0:
+        return "elsewhere"
+    if np.asarray(env.in_pit(pos)).any():
+        return "pit"
+    if np.asarray(env.in_goal(pos)).any():
+        return "goal"
+    if bool(env.in_strip(pos[-1])):
+        return "strip"
+    return "elsewhere"
+
+
+def pitfall_shares(episodes, env) -> dict:
+    """Share of episodes (a list of [T_i, 2] arrays) with each outcome; the shares sum to 1."""
+    outcomes = [pitfall_outcome(e, env) for e in episodes]
+    n = max(len(outcomes), 1)
+    return {o: outcomes.count(o) / n for o in PITFALL_OUTCOMES}
+
+
+# ---------------------------------------------------------------- from trained parameters
+def _n_seeds(params) -> int:
+    return int(jax.tree_util.tree_leaves(params)[0].shape[0])
+
+
+def sample_episodes(program, params, n: int = EPISODES, key: int = 0, deterministic: bool = False):
+    """n episodes of every seed: positions [S, n, T+1, 2] and alive [S, n, T+1] (numpy)."""
+    task = program.eval_env.unwrapped
+    if getattr(task, "normalize_obs", False):
+        raise ValueError("toy metrics: positions are read from observations; this run used normalize_obs=True")
+    seeds = _n_seeds(params)
+    keys = jax.vmap(lambda s: jax.random.fold_in(jax.random.PRNGKey(key), s))(jnp.arange(seeds))
+    roll = jax.jit(jax.vmap(lambda p, k: program.rollout(p, k, n, deterministic)))
+    obs, alive, _ = jax.device_get(roll(params, keys))
+    return np.asarray(obs)[..., :2], np.asarray(alive, bool)
+
+
+def cut(positions, alive) -> list:
+    """Episodes [n, T+1, 2] with alive [n, T+1] -> a list of [T_i, 2] arrays up to the last alive state."""
+    return [np.asarray(p[: int(a.sum())]) for p, a in zip(positions, alive)]
+
+
+def probe_states(program, params, task_name: str, key: int = 0) -> np.ndarray:
+    """Observations [S, 1 + len(WAY_STEPS), obs] per seed: the start, then the deterministic episode's
+    state after each of WAY_STEPS[task] steps (its last alive state if it ended before)."""
+    seeds = _n_seeds(params)
+    keys = jax.vmap(lambda s: jax.random.fold_in(jax.random.PRNGKey(key), s))(jnp.arange(seeds))
+    roll = jax.jit(jax.vmap(lambda p, k: program.rollout(p, k, 1, True)))
+    obs, alive, _ = jax.device_get(roll(params, keys))
+    obs, alive = np.asarray(obs)[:, 0], np.asarray(alive, bool)[:, 0]  # [S, T+1, o], [S, T+1]
+    steps = (0,) + tuple(WAY_STEPS.get(task_name, (1, 2, 3)))
+    last = alive.sum(-1) - 1
+    idx = np.minimum(np.asarray(steps)[None, :], last[:, None])  # [S, M]
+    return np.take_along_axis(obs, idx[..., None], axis=1)
+
+
+def action_samples(program, params, states, n: int = MODE_SAMPLES, key: int = 0) -> np.ndarray:
+    """n actions before tanh per seed and state: states [S, M, o] -> [S, M, n, A] (numpy)."""
+    policy = program.policy
+    seeds = _n_seeds(params)
+    keys = jax.vmap(lambda s: jax.random.fold_in(jax.random.PRNGKey(key), s))(jnp.arange(seeds))
+
+    def one_seed(p, obs, k):
+        return policy.sample_n(p, obs, k, n, squash=False)[0]
+
+    return np.asarray(jax.device_get(jax.jit(jax.vmap(one_seed))(params, jnp.asarray(states, jnp.float32), keys)))
+
+
+def best_k(samples, key: int = 0) -> np.ndarray:
+    """The gap statistic's best k (k = 1..10, 10 uniform reference sets) of samples [..., n, A]."""
+    result = analysis.gap_statistic(jnp.asarray(samples, jnp.float32), ks=MODE_KS, key=jax.random.PRNGKey(key))
+    return np.asarray(result["best_k"]).astype(int)
+
+
+def seed_report(program, params, task_name: str, episodes: int = EPISODES, key: int = 0,
+                modes: bool = True) -> dict:
+    """Every per-seed measure of a trained run (params with a leading seed axis), as plain lists.
+
+    four_goals: goal_counts [S][4], goals_reached_per_seed [S]; pitfall: {outcome}_share_per_seed [S];
+    both (modes=True): probe_positions [S][M][2], best_k_per_seed [S][M] (column 0: the start state).
+    """
+    positions, alive = sample_episodes(program, params, episodes, key)
+    task = program.eval_env.unwrapped
+    out: dict = {"episodes_per_seed": int(episodes)}
+    if task_name == "four_goals":
+        ends = episode_ends(positions, alive)
+        out["goal_counts"] = [goal_counts(e, task.goals).tolist() for e in ends]
+        out["goals_reached_per_seed"] = [goals_reached(e, task.goals) for e in ends]
+    elif task_name == "pitfall":
+        shares = [pitfall_shares(cut(p, a), task) for p, a in zip(positions, alive)]
+        for o in PITFALL_OUTCOMES:
+            out[f"{o}_share_per_seed"] = [s[o] for s in shares]
+    else:
+        raise ValueError(f"task: toy metrics exist for four_goals and pitfall, got {task_name!r}")
+    if modes:
+        states = probe_states(program, params, task_name, key)
+        out["probe_positions"] = np.asarray(states)[..., :2].round(4).tolist()
+        out["best_k_per_seed"] = best_k(action_samples(program, params, states, key=key), key).tolist()
+    return out
+
+
+def run_report(run_dir: str, episodes: int = EPISODES, key: int = 0, modes: bool = True, loaded=None) -> dict:
+    """`seed_report` of a run folder (config.json + policy.msgpack)."""
+    from nfsac_jax.runner import load_all
+
+    program, params = loaded if loaded is not None else load_all(run_dir)
+    return seed_report(program, params, program.cfg.env, episodes, key, modes)
