@@ -12,6 +12,7 @@ seed (pitfall). One CSV row per setting, appended (and flushed) as soon as it fi
 CSV_DIR/TASK.csv; settings already in the CSV are skipped, so a rerun resumes the grid.
 `--jobs N` trains N settings at once in N processes (each pinned to one XLA CPU thread);
 `--deadline-s S` submits no new setting after S seconds (those running finish).
+`--report` prints the CSVs as the Markdown tables of docs/TOY.md and trains nothing.
 """
 from __future__ import annotations
 
@@ -108,6 +109,51 @@ def append_row(path: str, row: dict) -> None:
         os.fsync(f.fileno())
 
 
+def report(csv_dir: str) -> str:
+    """Markdown tables of every finished setting in CSV_DIR/TASK.csv (for docs/TOY.md), in grid order,
+    and the settings that met the preset criterion (four_goals: best k >= 2 at the start in >= 4 of 5
+    seeds and >= 3 goals in every seed; pitfall: best k >= 2 in >= 4 of 5 seeds and the goal reached
+    by >= 10% of every seed's episodes)."""
+    lines = []
+    for task in TASKS:
+        path = os.path.join(csv_dir, f"{task}.csv")
+        if not os.path.exists(path):
+            continue
+        with open(path) as f:
+            rows = {r["setting"]: r for r in csv.DictReader(f) if r.get("machine")}
+        order = [s["name"] for s in settings(task)]
+        ran = [rows[n] for n in order if n in rows]
+        missing = [n for n in order if n not in rows]
+        lines += [f"### {task}: {len(ran)} of {len(order)} settings", ""]
+        if task == "four_goals":
+            head = ["setting", "goals reached per seed", "mean", "best k at the start per seed",
+                    "best k on the way (steps 1/2/3) per seed", "train s"]
+            cells = [[r["setting"], r["goals_reached_per_seed"], f"{float(r['goals_reached_mean']):.1f}",
+                      r["best_k_start_per_seed"], r["best_k_way_per_seed"], r["train_wall_s"]] for r in ran]
+        else:
+            head = ["setting", "goal share per seed", "pit share per seed", "strip share per seed",
+                    "best k at the start per seed", "train s"]
+            cells = [[r["setting"], r["goal_share_per_seed"], r["pit_share_per_seed"], r["strip_share_per_seed"],
+                      r["best_k_start_per_seed"], r["train_wall_s"]] for r in ran]
+        lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        lines += ["| " + " | ".join(c) + " |" for c in cells]
+        met = [r["setting"] for r in ran if r["policy"] != "gaussian" and meets_criterion(task, r)]
+        lines += ["", f"Met the preset criterion: {', '.join(met) if met else 'none'}."]
+        if missing:
+            lines += [f"Not run: {', '.join(missing)}."]
+        machines = sorted({r["machine"] for r in ran})
+        lines += [f"Machines: {'; '.join(machines)}.", ""]
+    return "\n".join(lines)
+
+
+def meets_criterion(task: str, row: dict) -> bool:
+    start_k = [int(k) for k in row["best_k_start_per_seed"].split()]
+    multimodal = sum(k >= 2 for k in start_k) >= 4
+    if task == "four_goals":
+        return multimodal and all(int(g) >= 3 for g in row["goals_reached_per_seed"].split())
+    return multimodal and all(float(g) >= 0.10 for g in row["goal_share_per_seed"].split())
+
+
 def _bad(message: str) -> int:
     print(f"toy_grid: error: {message}", file=sys.stderr)
     return 2
@@ -121,7 +167,11 @@ def main(argv=None) -> int:
     parser.add_argument("--runs", default="runs/toy_grid")
     parser.add_argument("--deadline-s", type=float, default=0.0, help="submit nothing new after S seconds (0: none)")
     parser.add_argument("--only", help="comma-separated setting names (default: the whole grid)")
+    parser.add_argument("--report", action="store_true", help="print the Markdown tables of the CSVs; train nothing")
     args = parser.parse_args(argv)
+    if args.report:
+        print(report(args.csv_dir))
+        return 0
     tasks = [t for t in args.tasks.split(",") if t]
     if not tasks or any(t not in TASKS for t in tasks):
         return _bad(f"tasks: got {args.tasks!r}; allowed: comma-separated {', '.join(TASKS)}")
