@@ -15,13 +15,14 @@ XLA_CACHE ?= $(RUNS)/.xla-cache
 TRAIN    := JAX_COMPILATION_CACHE_DIR=$(XLA_CACHE) JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=2 $(BIN)/nfsac train --quiet
 
 .PHONY: help install test demo toy figures bench bench-flows bench-update bench-gpu clean \
-        mujoco mujoco-core brax-sac _preset sparse pybullet ablation table-mujoco table-sparse table-pybullet table-ablation tables curves
+        toy-grid mujoco mujoco-core brax-sac _preset sparse pybullet ablation table-mujoco table-sparse table-pybullet table-ablation tables curves
 
 help:
 	@echo "make install       create .venv and install nfsac-jax with [dev,bench] (pinned, requirements.lock)"
 	@echo "make test          install if needed, then run the test suite"
 	@echo "make demo          SAC-NF and SAC on four_goals, 5 vmapped seeds, trajectories figure"
 	@echo "make toy           both toy experiments (four_goals, pitfall) and their figures"
+	@echo "make toy-grid JOBS=1  the toy grid of docs/TOY.md (alpha x flow kind x flows, SAC), resumable, docs/toy_grid/*.csv"
 	@echo "make figures       redraw every figure from the run folders under runs/"
 	@echo "make bench         all CPU benchmarks (JSON on stdout)"
 	@echo "make bench-flows   flows forward+log-det timings (JSON)"
@@ -70,6 +71,11 @@ toy: $(STAMP)
 	@$(BIN)/nfsac figure four_goals runs/toy/four_goals-sacnf runs/toy/four_goals-sac --out runs/toy
 	@$(BIN)/nfsac figure pitfall runs/toy/pitfall-sac runs/toy/pitfall-sacnf --out runs/toy
 	@$(BIN)/nfsac figure curves runs/toy/pitfall-sac runs/toy/pitfall-sacnf --out runs/toy
+
+# The toy grid of docs/TOY.md: one training program (5 vmapped seeds) per setting, JOBS at once, a CSV
+# row per finished setting in docs/toy_grid/TASK.csv; a rerun skips the settings already there.
+toy-grid: $(STAMP)
+	$(BIN)/python docs/toy_grid.py --jobs $(JOBS) --runs $(RUNS)/toy_grid
 
 # Every figure that the run folders under runs/ allow (grouped by folder and task).
 figures: $(STAMP)

@@ -147,14 +147,64 @@ def render_reward_map(env, trajectories=None, path: Optional[str] = "reward_map.
     return ax
 
 
+def draw_terminal_kde(ax, env, terminal, bw_method=None):
+    """KDE of terminal states [n, 2] over a FourGoals box, the states as dots and the goals; into `ax`.
+
+    `bw_method` goes to scipy.stats.gaussian_kde (None: Scott's rule)."""
+    from scipy.stats import gaussian_kde
+
+    base = getattr(env, "unwrapped", env)
+    x0, x1, y0, y1 = _extent(base)
+    terminal = np.asarray(terminal, np.float64).reshape(-1, 2)
+    res = 200
+    gx, gy = np.meshgrid(np.linspace(x0, x1, res), np.linspace(y0, y1, res))
+    if len(terminal) >= 3:
+        pts = terminal.T
+        # gaussian_kde needs a non-singular covariance: jitter degenerate samples very slightly.
+        if np.linalg.matrix_rank(np.cov(pts)) < 2:
+            pts = pts + np.random.default_rng(0).normal(0.0, 1e-2 * (x1 - x0), pts.shape)
+        density = gaussian_kde(pts, bw_method=bw_method)(np.vstack([gx.ravel(), gy.ravel()])).reshape(gx.shape)
+        ax.contourf(gx, gy, density, levels=20, cmap="magma")
+    else:
+        ax.set_facecolor("black")
+    if len(terminal):
+        ax.plot(terminal[:, 0], terminal[:, 1], ".", color="w", ms=3, alpha=0.6)
+    goals = np.asarray(base.goals)
+    ax.plot(goals[:, 0], goals[:, 1], "X", color="gold", ms=13, mec="k", zorder=5)
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0, y1)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x")
+    ax.set_ylabel("y")
+    return ax
+
+
+def draw_action_samples(ax, samples, labels=None, title: Optional[str] = None, max_points: int = 1000):
+    """Scatter of actions before tanh, samples [M, n, 2] (one colour per state) into `ax`."""
+    samples = np.asarray(samples, np.float64)
+    if samples.ndim == 2:
+        samples = samples[None]
+    colours = plt.get_cmap("tab10")
+    for m, pts in enumerate(samples):
+        label = labels[m] if labels is not None else None
+        ax.plot(pts[:max_points, 0], pts[:max_points, 1], ".", ms=2, alpha=0.35, color=colours(m % 10), label=label)
+    ax.axhline(0, color="k", lw=0.4)
+    ax.axvline(0, color="k", lw=0.4)
+    ax.set_xlabel("action x (before tanh)")
+    ax.set_ylabel("action y (before tanh)")
+    if labels is not None:
+        ax.legend(fontsize=7, markerscale=4, loc="best")
+    if title:
+        ax.set_title(title, fontsize=9)
+    return ax
+
+
 def four_goals_figure(trajectories, path: str = "four_goals.png", env=None, title: Optional[str] = None,
                       bw_method=None):
     """Two panels: sampled trajectories on the reward map, and a KDE of their terminal states.
 
     `bw_method` goes to scipy.stats.gaussian_kde (None: Scott's rule).
     """
-    from scipy.stats import gaussian_kde
-
     if env is None:
         from envs.toy import FourGoals
 
@@ -164,28 +214,8 @@ def four_goals_figure(trajectories, path: str = "four_goals.png", env=None, titl
     fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(13, 5.4), gridspec_kw={"wspace": 0.35})
     render_reward_map(base, trajs, path=None, title="sampled trajectories", ax=ax0)
 
-    x0, x1, y0, y1 = _extent(base)
     terminal = np.array([t[-1] for t in trajs]) if trajs else np.zeros((0, 2))
-    res = 200
-    gx, gy = np.meshgrid(np.linspace(x0, x1, res), np.linspace(y0, y1, res))
-    if len(terminal) >= 3:
-        pts = terminal.T
-        # gaussian_kde needs a non-singular covariance: jitter degenerate samples very slightly.
-        if np.linalg.matrix_rank(np.cov(pts)) < 2:
-            pts = pts + np.random.default_rng(0).normal(0.0, 1e-2 * (x1 - x0), pts.shape)
-        density = gaussian_kde(pts, bw_method=bw_method)(np.vstack([gx.ravel(), gy.ravel()])).reshape(gx.shape)
-        ax1.contourf(gx, gy, density, levels=20, cmap="magma")
-    else:
-        ax1.set_facecolor("black")
-    if len(terminal):
-        ax1.plot(terminal[:, 0], terminal[:, 1], ".", color="w", ms=3, alpha=0.6)
-    goals = np.asarray(base.goals)
-    ax1.plot(goals[:, 0], goals[:, 1], "X", color="gold", ms=13, mec="k", zorder=5)
-    ax1.set_xlim(x0, x1)
-    ax1.set_ylim(y0, y1)
-    ax1.set_aspect("equal")
-    ax1.set_xlabel("x")
-    ax1.set_ylabel("y")
+    draw_terminal_kde(ax1, base, terminal, bw_method)
     ax1.set_title(f"KDE of terminal states (n={len(terminal)})")
     if title:
         fig.suptitle(title)

@@ -2,7 +2,7 @@
 
     nfsac train  [--preset NAME] [--env NAME] [flags...]   train (flags override the preset)
     nfsac figure four_goals|pitfall|curves RUN_DIR...      the paper's figures from run folders
-    nfsac table  mujoco|sparse|pybullet|ablation [ROOT]   the paper's tables from run folders
+    nfsac table  mujoco|sparse|pybullet|ablation|toy [ROOT]  the paper's tables (toy: per-seed measures)
     nfsac analyse RUN_DIR                                 policy-shape analysis (gap statistic, moments, KL)
     nfsac brax-sac --task T --seeds N --out DIR           Brax's SAC on our task, as our run folder
     nfsac bench  flows|update                             benchmarks, JSON on stdout
@@ -115,6 +115,7 @@ def build_parser() -> argparse.ArgumentParser:
     fig.add_argument("kind", help="four_goals | pitfall | curves | all (scan folders for runs)")
     fig.add_argument("runs", nargs="+", help="run folders (for all: folders to scan)")
     fig.add_argument("--out", help="folder for the PNGs (default: the first run folder)")
+    fig.add_argument("--seed", type=int, help="four_goals, pitfall: draw only this seed (default: one panel per seed)")
     ana = sub.add_parser("analyse", help="policy-shape analysis of a run (analysis.json, analysis.png)")
     ana.add_argument("run", help="run folder")
     ana.add_argument("--gap-states", type=int, default=500)
@@ -123,7 +124,7 @@ def build_parser() -> argparse.ArgumentParser:
     ana.add_argument("--kl-samples", type=int, default=500)
     ana.add_argument("--seeds", help="comma-separated seeds (default: all)")
     tab = sub.add_parser("table", help="collect run folders into one of the paper's tables (Markdown + CSV)")
-    tab.add_argument("name", help="mujoco | sparse | pybullet | ablation")
+    tab.add_argument("name", help="mujoco | sparse | pybullet | ablation | toy (per-seed toy measures, ranked)")
     tab.add_argument("roots", nargs="*", default=["runs"], help="folders to scan for runs (default: runs)")
     tab.add_argument("--protocol", default="gpu", help="gpu | fast | paper")
     tab.add_argument("--out", help="folder for table_NAME.md / .csv (default: the first root)")
@@ -207,6 +208,7 @@ def _cmd_table(args) -> int:
 
 
 def _cmd_figure(args) -> int:
+    import json
     import os
 
     from nfsac_jax.plots import FIGURES, NEEDS
@@ -223,8 +225,20 @@ def _cmd_figure(args) -> int:
         need = NEEDS[args.kind]
         if not os.path.isfile(os.path.join(run, need)):
             return _bad(f"runs: {run!r} has no {need} (figure {args.kind} needs it)")
+    if args.seed is not None:
+        if args.kind not in ("four_goals", "pitfall", "all"):
+            return _bad(f"seed: only for the per-seed figures four_goals, pitfall, all; got figure {args.kind!r}")
+        if args.kind != "all":
+            for run in args.runs:
+                with open(os.path.join(run, "config.json")) as f:
+                    seeds = json.load(f).get("seeds", 1)
+                if not 0 <= args.seed < seeds:
+                    return _bad(f"seed: must be in [0, {seeds - 1}] (run {run!r} has {seeds} seeds), got {args.seed}")
     out = args.out or (None if args.kind == "all" else args.runs[0])
-    paths = FIGURES[args.kind](args.runs, out)
+    if args.kind == "curves":
+        paths = FIGURES[args.kind](args.runs, out)
+    else:
+        paths = FIGURES[args.kind](args.runs, out, seed=args.seed)
     for path in paths:
         print(path)
     if not paths:

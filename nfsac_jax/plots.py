@@ -14,6 +14,7 @@ import jax
 import numpy as np
 
 from envs import render
+from nfsac_jax import toy_metrics
 
 
 def _label(run_dir: str) -> str:
@@ -48,34 +49,96 @@ def sampled_trajectories(run_dir: str, per_seed: int = 20, key: int = 0, loaded=
     return trajs
 
 
-def four_goals(run_dirs, out_dir: str, per_seed: int = 20) -> list[str]:
-    """One PNG per run: sampled trajectories and the KDE of terminal states (paper's supplementary)."""
-    paths = []
-    for run in run_dirs:
-        name = os.path.basename(os.path.normpath(run))
-        path = os.path.join(out_dir, f"four_goals_{name}.png")
-        render.four_goals_figure(sampled_trajectories(run, per_seed), path, title=f"{_label(run)}: {name}")
-        paths.append(path)
-    return paths
+def _chosen_seeds(seed, n_seeds: int) -> list[int]:
+    if seed is None:
+        return list(range(n_seeds))
+    if not 0 <= seed < n_seeds:  # the CLI checks this before anything loads; the API raises
+        raise ValueError(f"seed: must be in [0, {n_seeds - 1}] (the run's seeds), got {seed}")
+    return [seed]
 
 
-def pitfall(run_dirs, out_dir: str, per_seed: int = 10) -> list[str]:
-    """Sampled trajectories of each run (e.g. SAC and SAC-NF) side by side over the reward map."""
+def _modes_title(ks) -> str:
+    way = "/".join(str(k) for k in ks[1:])
+    return f"pi(.|s) before tanh: best k start {ks[0]}, on the way {way}"
+
+
+def _probe_labels(probes) -> list[str]:
+    return ["start"] + [f"({p[0]:.2f}, {p[1]:.2f})" for p in probes[1:]]
+
+
+def _per_seed_figure(run: str, task_name: str, seed=None, episodes: int = toy_metrics.EPISODES, lines: int = 20):
+    """(figure, report): row 1 one panel per seed (the task's picture of its sampled episodes), row 2
+    the same seed's 1,000 actions before tanh at the start and on the way, with the best k."""
     import matplotlib.pyplot as plt
 
     from nfsac_jax.runner import load_all
 
-    fig, axes = plt.subplots(1, len(run_dirs), figsize=(6 * len(run_dirs), 5.4), squeeze=False)
-    for ax, run in zip(axes[0], run_dirs):
-        loaded = load_all(run)
-        env = loaded[0].eval_env.unwrapped
-        render.render_reward_map(env, sampled_trajectories(run, per_seed, loaded=loaded), path=None,
-                                 title=_label(run), ax=ax)
-    path = os.path.join(out_dir, "pitfall.png")
-    os.makedirs(out_dir, exist_ok=True)
-    fig.savefig(path, dpi=120, bbox_inches="tight")
-    plt.close(fig)
-    return [path]
+    program, params = load_all(run)
+    env = program.eval_env.unwrapped
+    rep = toy_metrics.seed_report(program, params, task_name, episodes, arrays=True)
+    seeds = _chosen_seeds(seed, len(rep["best_k_per_seed"]))
+    fig, axes = plt.subplots(2, len(seeds), figsize=(4.6 * len(seeds), 9.2), squeeze=False)
+    for col, s in enumerate(seeds):
+        trajs = toy_metrics.cut(rep["positions"][s], rep["alive"][s])
+        top = axes[0, col]
+        if task_name == "four_goals":
+            render.draw_terminal_kde(top, env, toy_metrics.episode_ends(rep["positions"][s], rep["alive"][s]))
+            render._draw_trajectories(top, trajs[:lines], None)
+            counts = "/".join(str(c) for c in rep["goal_counts"][s])
+            top.set_title(f"seed {s}: {rep['goals_reached_per_seed'][s]} goals reached\n"
+                          f"(episodes ending at each goal: {counts} of {episodes})", fontsize=9)
+        else:
+            shares = ", ".join(f"{o} {rep[f'{o}_share_per_seed'][s]:.0%}" for o in toy_metrics.PITFALL_OUTCOMES)
+            render.render_reward_map(env, trajs[:lines], path=None, title=f"seed {s}: {shares}", ax=top)
+            top.title.set_fontsize(9)
+        render.draw_action_samples(axes[1, col], rep["action_samples"][s], _probe_labels(rep["probe_positions"][s]),
+                                   _modes_title(rep["best_k_per_seed"][s]))
+    return fig, rep, seeds
+
+
+def _summary_line(run: str, task_name: str, rep: dict, seeds) -> str:
+    label = f"{_label(run)} ({os.path.basename(os.path.normpath(run))})"
+    start_k = [rep["best_k_per_seed"][s][0] for s in seeds]
+    if task_name == "four_goals":
+        goals = [rep["goals_reached_per_seed"][s] for s in seeds]
+        text = f"goals reached per seed {goals}, mean {np.mean(goals):.1f} over {len(goals)} seed(s)"
+    else:
+        text = "; ".join(f"{o} share per seed {[round(rep[f'{o}_share_per_seed'][s], 2) for s in seeds]}"
+                         for o in toy_metrics.PITFALL_OUTCOMES[:3])
+    return f"{label}: {text}; best k at the start per seed {start_k}"
+
+
+def _toy_figures(task_name: str, run_dirs, out_dir: str, seed=None) -> list[str]:
+    import matplotlib.pyplot as plt
+
+    paths = []
+    for run in run_dirs:
+        name = os.path.basename(os.path.normpath(run))
+        fig, rep, seeds = _per_seed_figure(run, task_name, seed)
+        line = _summary_line(run, task_name, rep, seeds)
+        fig.text(0.5, 0.0, line, ha="center", va="top", fontsize=10, wrap=True)
+        fig.suptitle(f"{_label(run)}: {name}, {rep['episodes_per_seed']} sampled episodes per seed")
+        suffix = "" if seed is None else f"_seed{seed}"
+        path = os.path.join(out_dir, f"{task_name}_{name}{suffix}.png")
+        os.makedirs(out_dir, exist_ok=True)
+        fig.savefig(path, dpi=100, bbox_inches="tight")
+        plt.close(fig)
+        print(line)
+        paths.append(path)
+    return paths
+
+
+def four_goals(run_dirs, out_dir: str, seed=None) -> list[str]:
+    """One PNG per run, one column per seed (or only `seed`): the KDE of its 100 sampled episodes'
+    terminal states with the goals it reaches in the title, and its actions before tanh at the start
+    and on the way with the gap statistic's best k; under the figure the goals reached per seed."""
+    return _toy_figures("four_goals", run_dirs, out_dir, seed)
+
+
+def pitfall(run_dirs, out_dir: str, seed=None) -> list[str]:
+    """One PNG per run, one column per seed (or only `seed`): its sampled trajectories over the reward
+    map with the goal / pit / strip shares of its 100 sampled episodes, and its actions before tanh."""
+    return _toy_figures("pitfall", run_dirs, out_dir, seed)
 
 
 def read_metrics(run_dir: str) -> dict[int, list[dict]]:
@@ -139,7 +202,7 @@ def curves(run_dirs, out_dir: str, window: int = 7) -> list[str]:
     return [path]
 
 
-def all_figures(roots, out_dir=None) -> list[str]:
+def all_figures(roots, out_dir=None, seed=None) -> list[str]:
     """Scan folders for run folders; per parent folder, draw each task's figures and the curves."""
     groups = defaultdict(lambda: defaultdict(list))
     for root in roots:
@@ -156,7 +219,7 @@ def all_figures(roots, out_dir=None) -> list[str]:
             dest = out_dir or parent
             if env in ("four_goals", "pitfall"):
                 trained = [r for r in runs if os.path.isfile(os.path.join(r, NEEDS[env]))]
-                paths += FIGURES[env](trained, dest) if trained else []
+                paths += FIGURES[env](trained, dest, seed) if trained else []
             paths += curves(runs, os.path.join(dest, f"curves_{env}"))
     return paths
 

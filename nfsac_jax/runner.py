@@ -32,6 +32,7 @@ from flax import serialization
 
 from nfsac_jax import _checks
 from nfsac_jax import checkpoint as ckpt
+from nfsac_jax import toy_metrics
 from nfsac_jax.analysis import count_params
 from nfsac_jax.config import RESUMABLE_FIELDS, Config, ConfigError, replay_bytes, validate
 from nfsac_jax.trainer import METRICS, WATCHED, Program, seed_keys
@@ -336,6 +337,9 @@ def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bo
             atomic_write(os.path.join(out, "metrics.csv"), _csv_text(rows))
     summary = summarize(rows, cfg.seeds, wall())
     summary["policy_params"] = count_params(jax.tree_util.tree_map(lambda x: x[0], state.params["policy"]))
+    # toy tasks: the per-seed measures of the sampled policy (goals reached per seed, pitfall
+    # outcome shares), so a sweep can be ranked by them (nfsac table toy)
+    summary.update(toy_metrics.summary_fields(program, state.params["policy"], cfg.env))
     if out is not None:
         atomic_write(os.path.join(out, "summary.json"), json.dumps(summary, indent=2))
         mngr.close()

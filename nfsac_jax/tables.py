@@ -85,10 +85,98 @@ def _rows_of(table):
     return list(module.TASKS)
 
 
+TOY_TASKS = ("four_goals", "pitfall")
+
+
+def _toy_runs(roots) -> list[tuple[str, dict, dict]]:
+    """(folder, config, summary) of every finished toy run under roots."""
+    out = []
+    for root in roots:
+        for folder, _, files in sorted(os.walk(root)):
+            if "config.json" not in files or "summary.json" not in files:
+                continue
+            with open(os.path.join(folder, "config.json")) as f:
+                config = json.load(f)
+            if config.get("env") not in TOY_TASKS:
+                continue
+            with open(os.path.join(folder, "summary.json")) as f:
+                out.append((folder, config, json.load(f)))
+    return out
+
+
+def _per_seed(values, fmt="{}") -> str:
+    return " ".join(fmt.format(v) for v in values) if values is not None else "-"
+
+
+def build_toy(roots) -> tuple[str, str, list[dict]]:
+    """(markdown, csv, records): one row per finished toy run, ranked within each task by goals
+    reached per seed (four_goals, mean over seeds) or by the mean goal share (pitfall). A run whose
+    summary.json predates these measures shows '-' and ranks last."""
+    records = []
+    for folder, cfg, s in _toy_runs(roots):
+        agent = "SAC" if cfg["policy"] == "gaussian" else f"SAC-NF ({cfg['flows']} {cfg['policy']})"
+        rec = {"task": cfg["env"], "run": folder, "agent": agent, "alpha": cfg["alpha"],
+               "autotune": cfg.get("autotune", False), "seeds": cfg["seeds"], "steps": s.get("env_steps"),
+               "max_eval_return_mean": s.get("max_eval_return_mean")}
+        if cfg["env"] == "four_goals":
+            goals = s.get("goals_reached_per_seed")
+            rec["goals_reached_per_seed"] = _per_seed(goals)
+            rec["goals_reached_mean"] = float(sum(goals) / len(goals)) if goals else None
+            rec["rank_by"] = rec["goals_reached_mean"]
+        else:
+            for o in ("goal", "pit", "strip"):
+                shares = s.get(f"{o}_share_per_seed")
+                rec[f"{o}_share_per_seed"] = _per_seed(shares, "{:.2f}")
+                rec[f"{o}_share_mean"] = float(sum(shares) / len(shares)) if shares else None
+            rec["rank_by"] = rec["goal_share_mean"]
+        records.append(rec)
+    records.sort(key=lambda r: (r["task"], r["rank_by"] is None, -(r["rank_by"] or 0.0), r["run"]))
+    lines = []
+    for task in TOY_TASKS:
+        rows = [r for r in records if r["task"] == task]
+        if not rows:
+            continue
+        if task == "four_goals":
+            head = ["run", "agent", "alpha", "goals reached per seed", "mean", "best eval return"]
+            cells = [[r["run"], r["agent"], _alpha(r), r["goals_reached_per_seed"], _num(r["goals_reached_mean"], "{:.1f}"),
+                      _num(r["max_eval_return_mean"], "{:.2f}")] for r in rows]
+        else:
+            head = ["run", "agent", "alpha", "goal share per seed", "pit share per seed", "strip share per seed",
+                    "mean goal share", "best eval return"]
+            cells = [[r["run"], r["agent"], _alpha(r), r["goal_share_per_seed"], r["pit_share_per_seed"],
+                      r["strip_share_per_seed"], _num(r["goal_share_mean"], "{:.2f}"),
+                      _num(r["max_eval_return_mean"], "{:.2f}")] for r in rows]
+        lines += [f"### {task}", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        lines += ["| " + " | ".join(c) + " |" for c in cells] + [""]
+    for r in records:
+        del r["rank_by"]
+    if not lines:
+        lines = ["(no finished four_goals or pitfall run under " + ", ".join(map(str, roots)) + ")", ""]
+    note = ("Per seed, 100 sampled episodes of the trained policy (nfsac_jax/toy_metrics.py): four_goals, the "
+            "goals at which >= 5% of them end within 0.25; pitfall, the share that reach the goal, fall into the "
+            "pit, end in the strip. Ranked by the mean over seeds.\n")
+    buf = io.StringIO()
+    fields = sorted({k for r in records for k in r}, key=lambda k: (k not in ("task", "run"), k))
+    writer = csv.DictWriter(buf, fieldnames=fields)
+    writer.writeheader()
+    writer.writerows(records)
+    return "\n".join(lines) + "\n" + note, buf.getvalue(), records
+
+
+def _alpha(rec) -> str:
+    return f"{rec['alpha']:g} (autotune)" if rec["autotune"] else f"{rec['alpha']:g}"
+
+
+def _num(value, fmt) -> str:
+    return "-" if value is None else fmt.format(value)
+
+
 def build(table: str, roots, protocol: str = "fast") -> tuple[str, str, list[dict]]:
-    """(markdown, csv, records) for one table; missing cells are '-'."""
+    """(markdown, csv, records) for one table; missing cells are '-'. `toy` ignores the protocol."""
+    if table == "toy":
+        return build_toy(roots)
     if table not in TABLES:
-        raise ValueError(f"table: unknown table {table!r}; allowed: {', '.join(TABLES)}")
+        raise ValueError(f"table: unknown table {table!r}; allowed: {', '.join(TABLES)}, toy")
     from experiments._protocols import PROTOCOLS
 
     if protocol not in PROTOCOLS:

@@ -35,6 +35,7 @@ MODE_KS = tuple(range(1, 11))
 # 5 steps away, so 1-3 are on the way; pitfall's safe path goes ~9 steps to a wall, then ~17 along it
 WAY_STEPS = {"four_goals": (1, 2, 3), "pitfall": (3, 9, 17)}
 PITFALL_OUTCOMES = ("goal", "pit", "strip", "elsewhere")
+TASKS = ("four_goals", "pitfall")
 
 
 # ---------------------------------------------------------------- pure counters (numpy, no policy)
@@ -136,15 +137,19 @@ def best_k(samples, key: int = 0) -> np.ndarray:
 
 
 def seed_report(program, params, task_name: str, episodes: int = EPISODES, key: int = 0,
-                modes: bool = True) -> dict:
+                modes: bool = True, arrays: bool = False) -> dict:
     """Every per-seed measure of a trained run (params with a leading seed axis), as plain lists.
 
     four_goals: goal_counts [S][4], goals_reached_per_seed [S]; pitfall: {outcome}_share_per_seed [S];
     both (modes=True): probe_positions [S][M][2], best_k_per_seed [S][M] (column 0: the start state).
+    arrays=True adds the numpy arrays behind them, for figures: positions [S, n, T+1, 2], alive
+    [S, n, T+1] and (modes) action_samples [S, M, MODE_SAMPLES, A].
     """
     positions, alive = sample_episodes(program, params, episodes, key)
     task = program.eval_env.unwrapped
     out: dict = {"episodes_per_seed": int(episodes)}
+    if arrays:
+        out.update(positions=positions, alive=alive)
     if task_name == "four_goals":
         ends = episode_ends(positions, alive)
         out["goal_counts"] = [goal_counts(e, task.goals).tolist() for e in ends]
@@ -158,7 +163,21 @@ def seed_report(program, params, task_name: str, episodes: int = EPISODES, key: 
     if modes:
         states = probe_states(program, params, task_name, key)
         out["probe_positions"] = np.asarray(states)[..., :2].round(4).tolist()
-        out["best_k_per_seed"] = best_k(action_samples(program, params, states, key=key), key).tolist()
+        samples = action_samples(program, params, states, key=key)
+        out["best_k_per_seed"] = best_k(samples, key).tolist()
+        if arrays:
+            out["action_samples"] = samples
+    return out
+
+
+def summary_fields(program, params, task_name: str, episodes: int = EPISODES, key: int = 0) -> dict:
+    """The per-seed measures runner.py adds to summary.json of a toy run (no gap statistic: it would
+    add its compile to every run); {} for other tasks. four_goals adds goals_reached_mean too."""
+    if task_name not in TASKS:
+        return {}
+    out = seed_report(program, params, task_name, episodes, key, modes=False)
+    if task_name == "four_goals":
+        out["goals_reached_mean"] = float(np.mean(out["goals_reached_per_seed"]))
     return out
 
 
