@@ -5,6 +5,9 @@ Criterion: after the paper's 10,000 steps (500 epochs of 20), with 5 vmapped see
      a random policy ends ~1 away), and
   2. pooling 100 sampled (stochastic) episodes of each seed, at least three distinct goals are each
      the end point (within 0.25) of at least 5% of the episodes.
+Criterion 2 pools the seeds: it says nothing of one policy. Per seed (docs/TOY.md, the toy grid) the
+paper's preset reached 1 or 2 goals (1.8 per seed) and Gaussian SAC at the same alpha more (3.2), so no
+test asserts a per-seed or SAC-NF-over-SAC claim.
 """
 import jax
 import numpy as np
