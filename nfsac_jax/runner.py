@@ -34,6 +34,7 @@ from nfsac_jax import _checks
 from nfsac_jax import checkpoint as ckpt
 from nfsac_jax import sharding
 from nfsac_jax import sweep as sweep_lib
+from nfsac_jax import toy_metrics
 from nfsac_jax.analysis import count_params
 from nfsac_jax.tensorboard import write_run as write_tensorboard
 from nfsac_jax.config import RESUMABLE_FIELDS, Config, ConfigError, replay_bytes, validate
@@ -387,6 +388,9 @@ def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bo
                 write_tensorboard(out)
     summary = summarize_sweep(rows, cfg, wall()) if swept else summarize(rows, cfg.seeds, wall())
     summary["policy_params"] = count_params(jax.tree_util.tree_map(lambda x: x[0], state.params["policy"]))
+    # toy tasks: the per-seed measures of the sampled policy (goals reached per seed, pitfall
+    # outcome shares), so a sweep can be ranked by them (nfsac table toy)
+    summary.update(toy_metrics.summary_fields(program, state.params["policy"], cfg.env))
     if out is not None:
         atomic_write(os.path.join(out, "summary.json"), json.dumps(summary, indent=2))
         mngr.close()
