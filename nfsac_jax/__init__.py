@@ -36,11 +36,12 @@ def train(config=None, *, resume: bool = False, overwrite: bool = False, progres
     return run(cfg, resume=resume, overwrite=overwrite, progress=progress)
 
 
-def load(run_dir: str, seed: int = 0):
-    """The trained policy of `seed` in `run_dir`: `agent.act(obs, key, deterministic=False)`.
+def load(run_dir: str, seed: int = 0, setting: int = 0):
+    """The trained policy of `seed` in `run_dir` (of sweep setting number `setting`, in the order of
+    summary.json's "settings"; 0 for a plain run): `agent.act(obs, key, deterministic=False)`.
 
     A missing folder or one that is not a run raises FileNotFoundError; a bad seed, or a bad
     observation, key or flag given to `act`, a one-line ValueError naming the argument."""
     from nfsac_jax.runner import load as _load
 
-    return _load(run_dir, seed)
+    return _load(run_dir, seed, setting)

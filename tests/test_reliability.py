@@ -29,10 +29,15 @@ def _ckpts(out):
 
 @pytest.mark.slow
 def test_sigkill_then_resume_equals_uninterrupted(tmp_path):
+    # Every run of this test is a subprocess: the reference, the killed runs and the final resume all
+    # compile with the same XLA options (in this process jax.jit compiles with the tests' fast-compile
+    # options, whose rounding differs in the last bits).
+    cmd = [sys.executable, "-m", "nfsac_jax", *TINY, "--steps", "800"]
     full = str(tmp_path / "full")
-    assert main(TINY + ["--steps", "800", "--out", full]) == 0
+    done = subprocess.run(cmd + ["--out", full], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    assert done.returncode == 0, done.stderr.decode()
     out = str(tmp_path / "killed")
-    cmd = [sys.executable, "-m", "nfsac_jax", *TINY, "--steps", "800", "--out", out]
+    cmd = cmd + ["--out", out]
     rng = np.random.default_rng(0)
     kills = 0
     for attempt in range(6):
@@ -56,7 +61,8 @@ def test_sigkill_then_resume_equals_uninterrupted(tmp_path):
     else:
         pytest.fail("the run never finished")
     if _ckpts(out)[-1] < 800:  # killed at the very end: one more resume finishes it
-        assert main(TINY + ["--steps", "800", "--out", out, "--resume"]) == 0
+        done = subprocess.run(cmd + ["--resume"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        assert done.returncode == 0, done.stderr.decode()
     assert kills >= 1
     assert _rows(out) == _rows(full)
     # no temporary checkpoint folder is ever taken for a finished one
