@@ -2,12 +2,12 @@
 
     nfsac train  [--preset NAME] [--env NAME] [flags...]   train (flags override the preset)
     nfsac figure four_goals|pitfall|curves RUN_DIR...      the paper's figures from run folders
-    nfsac table  mujoco|sparse|pybullet|ablation [ROOT]   the paper's tables from run folders
+    nfsac table  mujoco|sparse|pybullet|ablation|toy [ROOT]  the paper's tables (toy: per-seed measures)
     nfsac analyse RUN_DIR                                 policy-shape analysis (gap statistic, moments, KL)
     nfsac brax-sac --task T --seeds N --out DIR           Brax's SAC on our task, as our run folder
     nfsac render RUN_DIR [--seed N] [--out FILE.gif|.mp4]  a video of the run's policy
     nfsac tensorboard RUN_DIR...                          TensorBoard event files from metrics.csv
-    nfsac bench  flows|update                             benchmarks, JSON on stdout
+    nfsac bench  flows|update|gpu|sweep                   benchmarks, JSON on stdout
 
 Exit codes: 0 success; 2 bad input (one line on stderr naming the field, before any compile);
 3 a non-finite loss/parameter/return stopped the run (the last good checkpoint is kept).
@@ -65,6 +65,7 @@ _TRAIN_FLAGS = [
      "the next segments' training environments; reported when they finish)"),
     ("--train-resets", "train_resets", str, "fresh (a finished training env restarts from a new reset: one reset "
      "per env per step under vmap) | segment (from a start cached per env, redrawn once per segment)"),
+    ("--devices", "devices", int, "devices the agents (seeds x sweep settings) are sharded over (default: all)"),
     ("--out", "out", str, "run folder"),
 ]
 
@@ -112,13 +113,20 @@ def build_parser() -> argparse.ArgumentParser:
     for flag, dest, typ, text in _TRAIN_FLAGS:
         train.add_argument(flag, dest=dest, type=str if dest in ("hidden", "critic_hidden") else typ, help=text)
     train.add_argument("--autotune", action="store_true", default=None, help="learn alpha (target entropy -|A|)")
+    train.add_argument("--sweep", action="append", metavar="FIELD=V1,V2,...",
+                       help="sweep a continuous hyperparameter in the same program (repeatable: the grid of all "
+                       "--sweep flags x --seeds agents); FIELD: alpha, lr, lr_q, lr_v, lr_theta, lr_phi, lr_alpha, "
+                       "tau, gamma, reward_scale, flow_weight_decay, target_entropy")
     train.add_argument("--resume", action="store_true", help="continue the run in --out from its latest checkpoint")
     train.add_argument("--overwrite", action="store_true", help="replace a non-empty --out folder")
     train.add_argument("--quiet", action="store_true", help="no progress output")
+    train.add_argument("--tensorboard", action="store_true",
+                       help="also write metrics.csv as TensorBoard scalars (RUN/tensorboard/) after every segment")
     fig = sub.add_parser("figure", help="draw the paper's figures from run folders")
     fig.add_argument("kind", help="four_goals | pitfall | curves | all (scan folders for runs)")
     fig.add_argument("runs", nargs="+", help="run folders (for all: folders to scan)")
     fig.add_argument("--out", help="folder for the PNGs (default: the first run folder)")
+    fig.add_argument("--seed", type=int, help="four_goals, pitfall: draw only this seed (default: one panel per seed)")
     ana = sub.add_parser("analyse", help="policy-shape analysis of a run (analysis.json, analysis.png)")
     ana.add_argument("run", help="run folder")
     ana.add_argument("--gap-states", type=int, default=500)
@@ -127,7 +135,7 @@ def build_parser() -> argparse.ArgumentParser:
     ana.add_argument("--kl-samples", type=int, default=500)
     ana.add_argument("--seeds", help="comma-separated seeds (default: all)")
     tab = sub.add_parser("table", help="collect run folders into one of the paper's tables (Markdown + CSV)")
-    tab.add_argument("name", help="mujoco | sparse | pybullet | ablation")
+    tab.add_argument("name", help="mujoco | sparse | pybullet | ablation | toy (per-seed toy measures, ranked)")
     tab.add_argument("roots", nargs="*", default=["runs"], help="folders to scan for runs (default: runs)")
     tab.add_argument("--protocol", default="gpu", help="gpu | fast | paper")
     tab.add_argument("--out", help="folder for table_NAME.md / .csv (default: the first root)")
@@ -146,7 +154,7 @@ def build_parser() -> argparse.ArgumentParser:
     tb = sub.add_parser("tensorboard", help="TensorBoard event files of a run's metrics.csv (RUN/tensorboard/)")
     tb.add_argument("runs", nargs="+", help="run folders")
     bench = sub.add_parser("bench", help="benchmarks (JSON on stdout)")
-    bench.add_argument("name", help="flows | update")
+    bench.add_argument("name", help="flows | update | gpu | sweep")
     bench.add_argument("rest", nargs=argparse.REMAINDER)
     return parser
 
@@ -160,6 +168,10 @@ def _cmd_train(args) -> int:
         if overrides[name] is not None:
             overrides[name] = _sizes(overrides[name], flag)
     try:
+        if args.sweep:
+            from nfsac_jax.sweep import parse
+
+            overrides["sweep"] = parse(args.sweep)
         cfg = validate(resolve(args.preset, **overrides))
     except ConfigError as err:
         return _bad(str(err))
@@ -170,13 +182,23 @@ def _cmd_train(args) -> int:
         from nfsac_jax.host_runner import run
 
     try:  # run() checks the output folder and the memory before anything compiles
-        result = run(cfg, resume=args.resume, overwrite=args.overwrite, progress=not args.quiet)
+        result = run(cfg, resume=args.resume, overwrite=args.overwrite, progress=not args.quiet,
+                     tensorboard=args.tensorboard)
     except ConfigError as err:
         return _bad(str(err))
     except NonFiniteError as err:
         print(f"nfsac: error: {err}", file=sys.stderr)
         return EXIT_NONFINITE
     s = result.summary
+    if "settings" in s:  # a sweep: one line per setting
+        from nfsac_jax.sweep import label
+
+        for point in s["settings"]:
+            print(f"{label(point['hparams'])}: best eval return {point['max_eval_return_mean']:.2f} +- "
+                  f"{point['max_eval_return_std']:.2f} over {cfg.seeds} seeds")
+        print(f"done: {len(s['settings'])} settings x {cfg.seeds} seeds, {s['wall_s']:.1f}s"
+              + (f", run folder {cfg.out}" if cfg.out else ""))
+        return 0
     print(f"done: best eval return {s['max_eval_return_mean']:.2f} +- {s['max_eval_return_std']:.2f} "
           f"over {cfg.seeds} seeds, {s['wall_s']:.1f}s" + (f", run folder {cfg.out}" if cfg.out else ""))
     return 0
@@ -226,6 +248,7 @@ def _cmd_table(args) -> int:
 
 
 def _cmd_figure(args) -> int:
+    import json
     import os
 
     from nfsac_jax.plots import FIGURES, NEEDS
@@ -242,8 +265,20 @@ def _cmd_figure(args) -> int:
         need = NEEDS[args.kind]
         if not os.path.isfile(os.path.join(run, need)):
             return _bad(f"runs: {run!r} has no {need} (figure {args.kind} needs it)")
+    if args.seed is not None:
+        if args.kind not in ("four_goals", "pitfall", "all"):
+            return _bad(f"seed: only for the per-seed figures four_goals, pitfall, all; got figure {args.kind!r}")
+        if args.kind != "all":
+            for run in args.runs:
+                with open(os.path.join(run, "config.json")) as f:
+                    seeds = json.load(f).get("seeds", 1)
+                if not 0 <= args.seed < seeds:
+                    return _bad(f"seed: must be in [0, {seeds - 1}] (run {run!r} has {seeds} seeds), got {args.seed}")
     out = args.out or (None if args.kind == "all" else args.runs[0])
-    paths = FIGURES[args.kind](args.runs, out)
+    if args.kind == "curves":
+        paths = FIGURES[args.kind](args.runs, out)
+    else:
+        paths = FIGURES[args.kind](args.runs, out, seed=args.seed)
     for path in paths:
         print(path)
     if not paths:
