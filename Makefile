@@ -18,7 +18,7 @@ TRAIN    := JAX_COMPILATION_CACHE_DIR=$(XLA_CACHE) JAX_PERSISTENT_CACHE_MIN_COMP
         toy-grid mujoco mujoco-core brax-sac _preset sparse pybullet ablation table-mujoco table-sparse table-pybullet table-ablation tables curves
 
 help:
-	@echo "make install       create .venv and install nfsac-jax with [dev,bench,host] (pinned, requirements.lock)"
+	@echo "make install       create .venv and install nfsac-jax with [dev,bench,host,host-pybullet] (pinned, requirements.lock)"
 	@echo "make test          install if needed, then run the test suite"
 	@echo "make test-fast     the suite without the slow and MJX tests (a few minutes, while you work)"
 	@echo "make demo          SAC-NF and SAC on four_goals, 5 vmapped seeds, trajectories figure"
@@ -41,7 +41,7 @@ help:
 
 $(STAMP): pyproject.toml requirements.lock
 	$(PY) -m venv $(VENV)
-	$(BIN)/pip install -q -c requirements.lock -e '.[dev,bench,host]'
+	$(BIN)/pip install -q -c requirements.lock -e '.[dev,bench,host,host-pybullet]'
 	touch $(STAMP)
 
 install: $(STAMP)

@@ -121,3 +121,16 @@ class Spec:
         raise RuntimeError("a host task is stepped by nfsac_jax.host_runner, not in a compiled program")
 
     step = reset
+
+
+def spec(name: str, episode_length: Optional[int] = None) -> Spec:
+    """The Spec of host task `name` (made once and closed to read its sizes); ValueError if the task's
+    packages are missing."""
+    why = available(name)
+    if why is not None:
+        raise ValueError(why)
+    env = HostEnv(name, episode_length)
+    try:
+        return Spec(env.observation_size, env.action_size, env.episode_length)
+    finally:
+        env.close()

@@ -232,6 +232,10 @@ def validate(cfg: Config) -> Config:
         if cfg.eval_mode != "end" or cfg.train_resets != "fresh":
             raise ConfigError("eval_mode" if cfg.eval_mode != "end" else "train_resets",
                               "host tasks (gym:, pybullet:) support eval_mode end and train_resets fresh only")
+        if cfg.sweep:  # the host runner steps one list of environments per seed, no setting axis
+            raise ConfigError("sweep", "host tasks (gym:, pybullet:) train one setting per run; allowed: no sweep")
+        if cfg.devices not in (None, 1):
+            raise ConfigError("devices", f"host tasks (gym:, pybullet:) run on one device; allowed: 1, got {cfg.devices!r}")
     elif cfg.env not in envs.names():
         raise ConfigError("env", f"unknown task {cfg.env!r}; allowed: {', '.join(envs.names())}, "
                           f"or a host task with a prefix {', '.join(envs.host.PREFIXES)} (e.g. gym:Hopper-v5)")

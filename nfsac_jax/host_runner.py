@@ -37,8 +37,9 @@ from nfsac_jax import checkpoint as ckpt
 from nfsac_jax import replay as replay_lib
 from nfsac_jax.analysis import count_params
 from nfsac_jax.config import Config, ConfigError, validate
-from nfsac_jax.runner import (NonFiniteError, Progress, Result, _csv_text, _nonfinite, _rows_from_metrics,
+from nfsac_jax.runner import (NonFiniteError, Progress, Result, csv_text, first_nonfinite, rows_from_metrics,
                               atomic_write, check_memory, prepare_out, save_policy, summarize)
+from nfsac_jax.tensorboard import write_run as write_tensorboard
 from nfsac_jax.trainer import METRICS, WATCHED, Program, seed_keys
 
 
@@ -251,7 +252,8 @@ def _transition(obs, action, reward, final, terminal):
                                  jnp.asarray(final), jnp.asarray(terminal))
 
 
-def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bool = True, stream=None) -> Result:
+def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bool = True, stream=None,
+        tensorboard: bool = False) -> Result:
     """As runner.run, for a host task."""
     cfg = validate(cfg)
     if not host_envs.is_host(cfg.env):
@@ -316,14 +318,16 @@ def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bo
             timing["eval_s"] += time.perf_counter() - t_eval
             m = dict(m, eval_return=ret, eval_return_std=std, eval_env_steps=np.asarray(m["env_steps"]),
                      train_return=np.array([float(np.mean(f)) if f else 0.0 for f in finished]))
-            bad = _nonfinite(m)
+            bad = first_nonfinite(m)
             if bad is not None:
                 raise NonFiniteError(bad[0], bad[1], bad[2], last_ckpt)
             done_steps = int(m["env_steps"][0])
-            rows.extend(_rows_from_metrics(m, cfg.seeds, wall()))
+            rows.extend(rows_from_metrics(m, cfg.seeds, wall()))
             bar.update(done_steps, float(ret.mean()), float(ret.std()), wall())
             if out is not None:
-                atomic_write(os.path.join(out, "metrics.csv"), _csv_text(rows))
+                atomic_write(os.path.join(out, "metrics.csv"), csv_text(rows))
+                if tensorboard:  # from the CSV just written, as runner.run
+                    write_tensorboard(out)
                 if done_steps % ckpt_every == 0 or done_steps >= cfg.steps:
                     save_policy(out, state.params["policy"])
                     ckpt.save(mngr, done_steps, state, {
@@ -346,9 +350,8 @@ def restore(cfg: Config):
     """The latest checkpoint's HostState of the run folder cfg.out (leaves with a seed axis), and its meta."""
     cfg = validate(cfg)
     _check_available(cfg)
-    probe = host_envs.HostEnv(cfg.env, cfg.episode_length)
-    hp = HostProgram(cfg, probe.observation_size, probe.action_size, probe.episode_length)
-    probe.close()
+    sizes = host_envs.spec(cfg.env, cfg.episode_length)
+    hp = HostProgram(cfg, sizes.observation_size, sizes.action_size, sizes.episode_length)
     template = jax.eval_shape(jax.vmap(hp.init), seed_keys(cfg))
     return ckpt.restore(os.path.join(cfg.out, "checkpoints"), template)
 

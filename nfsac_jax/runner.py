@@ -30,6 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import serialization
 
+from envs import host as host_envs
 from nfsac_jax import _checks
 from nfsac_jax import checkpoint as ckpt
 from nfsac_jax import sharding
@@ -84,7 +85,7 @@ def atomic_write(path: str, data: bytes | str) -> None:
         raise
 
 
-def _csv_text(rows, swept=()) -> str:
+def csv_text(rows, swept=()) -> str:
     buf = io.StringIO()
     writer = csv.DictWriter(buf, fieldnames=(*swept, *CSV_COLUMNS), extrasaction="ignore")
     writer.writeheader()
@@ -244,7 +245,7 @@ def _agent_fields(cfg: Config) -> list:
     return out
 
 
-def _rows_from_metrics(m: dict, seeds: int, wall_s: float, agents=None) -> list:
+def rows_from_metrics(m: dict, seeds: int, wall_s: float, agents=None) -> list:
     """One row per agent; `agents` (`_agent_fields`) adds the swept columns, None: a plain run."""
     rows = []
     for a in range(len(agents) if agents else seeds):
@@ -287,7 +288,7 @@ def _drained_rows(program: Program, state, agents: list, wall_s: float, last_ckp
     return rows
 
 
-def _nonfinite(m: dict) -> Optional[tuple[str, int, int]]:
+def first_nonfinite(m: dict) -> Optional[tuple[str, int, int]]:
     """(quantity, agent, env_step) of the first non-finite quantity of this segment, if any."""
     nf = np.asarray(m["nonfinite"])  # [S, W]
     found = []
@@ -362,16 +363,16 @@ def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bo
     while done_steps < cfg.steps:
         state, m = segment(state, program.analyse_now(done_steps + cfg.eval_every), hparams)
         m = jax.device_get(m)  # the only host sync: once per segment
-        bad = _nonfinite(m)
+        bad = first_nonfinite(m)
         if bad is not None:
             seed, _, label = agents[bad[1]]
             raise NonFiniteError(bad[0], seed, bad[2], last_ckpt, label)
         done_steps = int(m["env_steps"][0])
-        rows.extend(_rows_from_metrics(m, cfg.seeds, wall(), agents if swept else None))
+        rows.extend(rows_from_metrics(m, cfg.seeds, wall(), agents if swept else None))
         returns = np.asarray(m["eval_return"])
         bar.update(done_steps, float(returns.mean()), float(returns.std()), wall())
         if out is not None:
-            atomic_write(os.path.join(out, "metrics.csv"), _csv_text(rows, swept))
+            atomic_write(os.path.join(out, "metrics.csv"), csv_text(rows, swept))
             if tensorboard:  # host side, from the CSV just written (nfsac_jax/tensorboard.py)
                 write_tensorboard(out)
             if done_steps % ckpt_every == 0 or done_steps >= cfg.steps:
@@ -383,7 +384,7 @@ def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bo
     if cfg.eval_mode == "overlap":  # the evaluations still in flight, finished here
         rows.extend(_drained_rows(program, state, agents, wall(), last_ckpt, layout))
         if out is not None:
-            atomic_write(os.path.join(out, "metrics.csv"), _csv_text(rows, swept))
+            atomic_write(os.path.join(out, "metrics.csv"), csv_text(rows, swept))
             if tensorboard:  # host side, from the CSV just written (nfsac_jax/tensorboard.py)
                 write_tensorboard(out)
     summary = summarize_sweep(rows, cfg, wall()) if swept else summarize(rows, cfg.seeds, wall())
@@ -469,7 +470,8 @@ def _run_config(run_dir) -> Config:
 def load_all(run_dir: str):
     """(Program, policy parameters of every seed, leaves with a leading seed axis) of a run folder."""
     cfg = _run_config(run_dir)
-    program = Program(cfg)
+    # a host task's policy is built from the task's sizes; its rollouts need the host runner
+    program = Program(cfg, env=host_envs.spec(cfg.env, cfg.episode_length) if host_envs.is_host(cfg.env) else None)
     template = jax.vmap(lambda k: program.policy.init(k, program.obs_size))(sweep_lib.agent_keys(cfg))
     with open(os.path.join(os.fspath(run_dir), "policy.msgpack"), "rb") as f:
         data = f.read()

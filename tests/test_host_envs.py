@@ -38,7 +38,7 @@ def test_short_run_cli_writes_the_run_folder(tmp_path):
     proc = _cli("train", "--preset", "gym_hopper-sac-paper", "--hidden", "16", "--critic-hidden", "16,16",
                 "--seeds", "2", "--steps", "200", "--eval-every", "100", "--checkpoint-every", "0",
                 "--start-steps", "50", "--batch-size", "32", "--buffer-size", "1000", "--eval-episodes", "2",
-                "--episode-length", "50", "--analysis-every", "0", "--quiet", "--out", str(out))
+                "--episode-length", "50", "--analysis-every", "0", "--quiet", "--tensorboard", "--out", str(out))
     assert proc.returncode == 0, proc.stderr
     for name in ("config.json", "metrics.csv", "summary.json", "policy.msgpack", "checkpoints"):
         assert (out / name).exists(), name
@@ -53,6 +53,9 @@ def test_short_run_cli_writes_the_run_folder(tmp_path):
     cfg = json.loads((out / "config.json").read_text())
     assert cfg["env"] == "gym:Hopper-v5" and cfg["num_envs"] == 1 and cfg["updates_per_iter"] == 1
     assert json.loads((out / "summary.json").read_text())["env_steps"] == 200
+    from nfsac_jax.tensorboard import read_scalars  # --tensorboard: the same scalars as metrics.csv
+
+    assert [step for step, _ in read_scalars(str(out / "tensorboard" / "seed_1"))["eval_return"]] == [100, 200]
 
 
 def test_bad_task_names_exit_2():
@@ -63,6 +66,11 @@ def test_bad_task_names_exit_2():
     assert proc.returncode == 2 and "gym:" in proc.stderr and "pybullet:" in proc.stderr
     with pytest.raises(ConfigError, match="eval_mode"):
         validate(resolve(None, **dict(TINY, eval_mode="overlap")))
+    # the host runner has no setting axis and runs on one device: refused before anything is built
+    proc = _cli("train", "--preset", "gym_hopper-sac-paper", "--sweep", "lr=1e-3,3e-4", "--out", "/nonexistent/x")
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "sweep" in proc.stderr
+    with pytest.raises(ConfigError, match="devices.*allowed: 1"):
+        validate(resolve(None, **dict(TINY, devices=2)))
 
 
 class _Recorder:
@@ -155,6 +163,14 @@ def test_resume_restores_agent_replay_and_counters(tmp_path):
     assert int(np.asarray(second.state.updates)[0]) == 300 - 32 + 1
     with open(tmp_path / "run" / "metrics.csv") as f:
         assert len(list(csv.DictReader(f))) == 3
+    # the run folder loads as any run's: its policy acts as the trained one
+    import nfsac_jax
+
+    agent = nfsac_jax.load(str(tmp_path / "run"))
+    obs = np.linspace(-1.0, 1.0, 11, dtype=np.float32)
+    policy = jax.tree_util.tree_map(lambda x: x[0], second.state.params["policy"])
+    want = second.program.policy.act(policy, obs, jax.random.PRNGKey(0), True)
+    np.testing.assert_allclose(np.asarray(agent.act(obs, deterministic=True)), np.asarray(want), rtol=1e-6)
 
 
 def test_actions_rescaled_to_the_task_box_and_names_checked_without_gymnasium():
@@ -180,3 +196,12 @@ def test_pybullet_task_steps():
     ends = [env.step(np.zeros(3)) for _ in range(3)]
     assert ends[-1][3] and not ends[0][3]  # truncated at the time limit
     env.close()
+    # and a short training run through the host runner, as `nfsac train --env pybullet:...` makes it
+    from nfsac_jax.host_runner import run
+
+    result = run(validate(resolve(None, **dict(TINY, env="pybullet:HopperBulletEnv-v0", seeds=1, steps=100,
+                                                   eval_every=50, eval_episodes=1, episode_length=20))),
+                 progress=False)
+    assert [r["env_steps"] for r in result.rows] == [50, 100]
+    assert all(math.isfinite(r["eval_return"]) and math.isfinite(r["q_loss"]) for r in result.rows)
+    assert result.rows[-1]["updates"] == 100 - 32 + 1

@@ -155,7 +155,7 @@ def run(cfg: dict, out: str, resume: bool = False, overwrite: bool = False, prog
         environment=None) -> dict:
     """Train cfg["seeds"] seeds one after another into the run folder `out`; returns the summary.
     `resume` keeps the seeds a stopped run finished (same config) and trains the rest."""
-    from nfsac_jax.runner import _csv_text, atomic_write, summarize
+    from nfsac_jax.runner import csv_text, atomic_write, summarize
 
     if os.path.isdir(out) and os.listdir(out) and not (resume or overwrite):
         raise ValueError(f"out: {out!r} is not empty; pass --resume to continue it or --overwrite to replace it")
@@ -177,7 +177,7 @@ def run(cfg: dict, out: str, resume: bool = False, overwrite: bool = False, prog
 
     def flush(extra=()):
         rows = [r for s in sorted(rows_by_seed) for r in rows_by_seed[s]] + list(extra)
-        atomic_write(os.path.join(out, "metrics.csv"), _csv_text(rows))
+        atomic_write(os.path.join(out, "metrics.csv"), csv_text(rows))
         return rows
 
     for seed in range(cfg["seeds"]):
@@ -205,7 +205,7 @@ def merge(out: str, parts) -> dict:
     """One run folder from several finished ones of the same settings (e.g. seeds trained in parallel
     processes with --first-seed 0, 1, 2): rows renumbered in the parts' order; returns the summary."""
     from nfsac_jax.plots import read_metrics
-    from nfsac_jax.runner import _csv_text, atomic_write, summarize
+    from nfsac_jax.runner import csv_text, atomic_write, summarize
 
     cfgs = []
     for part in parts:
@@ -230,7 +230,7 @@ def merge(out: str, parts) -> dict:
     cfg = dict(cfgs[0], seeds=offset, first_seed=None, brax_seeds=firsts)
     os.makedirs(out, exist_ok=True)
     atomic_write(os.path.join(out, "config.json"), json.dumps(cfg, indent=2))
-    atomic_write(os.path.join(out, "metrics.csv"), _csv_text(rows))
+    atomic_write(os.path.join(out, "metrics.csv"), csv_text(rows))
     summary = summarize(rows, offset, wall_s=max(json.load(open(os.path.join(p, "summary.json")))["wall_s"]
                                                  for p in parts))
     summary["policy_params"] = None
