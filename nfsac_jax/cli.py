@@ -7,7 +7,7 @@
     nfsac brax-sac --task T --seeds N --out DIR           Brax's SAC on our task, as our run folder
     nfsac render RUN_DIR [--seed N] [--out FILE.gif|.mp4]  a video of the run's policy
     nfsac tensorboard RUN_DIR...                          TensorBoard event files from metrics.csv
-    nfsac bench  flows|update|gpu|sweep                   benchmarks, JSON on stdout
+    nfsac bench  flows|update|gpu|sweep|host              benchmarks, JSON on stdout
 
 Exit codes: 0 success; 2 bad input (one line on stderr naming the field, before any compile);
 3 a non-finite loss/parameter/return stopped the run (the last good checkpoint is kept).
@@ -154,7 +154,7 @@ def build_parser() -> argparse.ArgumentParser:
     tb = sub.add_parser("tensorboard", help="TensorBoard event files of a run's metrics.csv (RUN/tensorboard/)")
     tb.add_argument("runs", nargs="+", help="run folders")
     bench = sub.add_parser("bench", help="benchmarks (JSON on stdout)")
-    bench.add_argument("name", help="flows | update | gpu | sweep")
+    bench.add_argument("name", help="flows | update | gpu | sweep | host")
     bench.add_argument("rest", nargs=argparse.REMAINDER)
     return parser
 

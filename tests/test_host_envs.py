@@ -205,3 +205,9 @@ def test_pybullet_task_steps():
     assert [r["env_steps"] for r in result.rows] == [50, 100]
     assert all(math.isfinite(r["eval_return"]) and math.isfinite(r["q_loss"]) for r in result.rows)
     assert result.rows[-1]["updates"] == 100 - 32 + 1
+
+
+def test_bench_host_refuses_a_warmup_below_the_batch():
+    proc = _cli("bench", "host", "--warmup", "10")
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1
+    assert "warmup" in proc.stderr and "256" in proc.stderr

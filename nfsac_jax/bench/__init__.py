@@ -13,6 +13,7 @@ BENCHMARKS = {
     "update": "nfsac_jax.bench.update",  # one SAC-NF update vs one Gaussian SAC update (CPU)
     "gpu": "nfsac_jax.bench.gpu",        # our SAC / SAC-NF vs Brax SAC on MJX hopper, one GPU
     "sweep": "nfsac_jax.bench.sweep",    # a sweep's cost per agent vs seeds alone (CPU)
+    "host": "nfsac_jax.bench.host",      # the host runner (gym:Hopper-v5) at the paper protocol
 }
 
 

@@ -1,0 +1,39 @@
+"""The host runner's speed at the paper protocol (`nfsac bench host`): env steps per second of a
+host-stepped gymnasium task (host steps + the one jitted call per step), after a warm-up that
+includes the compile; no evaluation. docs/BENCHMARKS.md ("Host tasks") has the measured figures.
+
+The 1M-step estimate is the timed rate extrapolated (updates run at every timed step); the issue's
+target is a 5-seed 1M-step run in <= 20 minutes on one GPU.
+"""
+from __future__ import annotations
+
+import argparse
+
+
+def run(argv: list[str]) -> dict:
+    import jax
+
+    from nfsac_jax import host_runner
+    from nfsac_jax.config import ConfigError, resolve, validate
+
+    p = argparse.ArgumentParser(prog="nfsac bench host")
+    p.add_argument("--presets", default="gym_hopper-sacnf-paper,gym_hopper-sac-paper",
+                   help="comma-separated host presets, timed one after the other")
+    p.add_argument("--seeds", type=int, default=5)
+    p.add_argument("--steps", type=int, default=2000, help="timed iterations")
+    p.add_argument("--warmup", type=int, default=300, help="iterations before timing (>= the batch size, so every timed step updates)")
+    args = p.parse_args(argv)
+    if args.steps < 1:
+        raise ConfigError("steps", f"expected an integer >= 1, got {args.steps}")
+    cfgs = []
+    for name in args.presets.split(","):
+        cfg = validate(resolve(name, seeds=args.seeds))
+        if args.warmup < cfg.batch_size:
+            raise ConfigError("warmup", f"expected >= the batch size {cfg.batch_size} (so timed steps update), got {args.warmup}")
+        cfgs.append((name, cfg))
+    rows = {}
+    for name, cfg in cfgs:
+        r = host_runner.benchmark(cfg, steps=args.steps, warmup=args.warmup)
+        r["hours_per_1m_steps"] = round(1e6 / r["iterations_per_s"] / 3600.0, 2)
+        rows[name] = r
+    return {"device": str(jax.devices()[0].device_kind), "backend": jax.default_backend(), "rows": rows}
