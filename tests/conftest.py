@@ -36,6 +36,20 @@ import jax  # noqa: E402
 import pytest  # noqa: E402
 from jax._src import core as jax_core  # noqa: E402
 
+# JAX's trace/compile events of this process, for tests that assert bad input is refused before
+# anything compiles (the `compiles` fixture): a listener on the events jax.jit records.
+_COMPILE_EVENTS: list = []
+jax.monitoring.register_event_duration_secs_listener(
+    lambda event, duration, **kw: _COMPILE_EVENTS.append(event) if event.startswith("/jax/core/compile/") else None)
+
+
+@pytest.fixture
+def compiles():
+    """The list of JAX trace/compile events recorded in this process from the test's start on."""
+    _COMPILE_EVENTS.clear()
+    return _COMPILE_EVENTS
+
+
 # XLA's fast-compile options (as tests/test_mujoco_envs.py uses): no LLVM optimisation of the CPU
 # code. They halve compile time or better; the compiled code runs slower, which only matters for
 # tests that run long. The program is the same HLO: results match to rounding.

@@ -2,7 +2,6 @@
 import os
 import subprocess
 import sys
-import time
 
 import pytest
 
@@ -35,13 +34,12 @@ BASE = ["train", "--steps", "100", "--eval-every", "100", "--seeds", "1", "--qui
     (["--gamma", "1.5"], "gamma"),
     (["--bogus"], "unrecognized"),
 ])
-def test_bad_input_one_line_exit_2(flags, field, capsys):
-    t = time.perf_counter()
+def test_bad_input_one_line_exit_2(flags, field, capsys, compiles):
     assert run_cli(BASE + flags) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("nfsac: error:"), err
     assert field in err[0], err
-    assert time.perf_counter() - t < 10
+    assert compiles == []  # refused before anything was traced or compiled
 
 
 def run_cli(argv):
@@ -120,8 +118,8 @@ def test_help_lists_presets_and_tasks():
 
 
 def test_subprocess_exit_code_and_no_compile():
-    t = time.perf_counter()
-    proc = subprocess.run([sys.executable, "-m", "nfsac_jax", *BASE, "--env", "nope"], capture_output=True, text=True)
+    # JAX_LOG_COMPILES: every trace or compile would log a line of its own to stderr
+    proc = subprocess.run([sys.executable, "-m", "nfsac_jax", *BASE, "--env", "nope"], capture_output=True, text=True,
+                          env=dict(os.environ, JAX_LOG_COMPILES="1"))
     assert proc.returncode == 2
     assert proc.stderr.count("\n") == 1 and "env: unknown task 'nope'" in proc.stderr
-    assert time.perf_counter() - t < 30
