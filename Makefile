@@ -4,6 +4,10 @@ VENV    ?= .venv
 BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 PYTEST_ARGS ?=
+# pytest-xdist workers for make test / test-fast: one per core (CI: 2); whole test files go to one
+# worker (--dist loadfile), so a file's module fixtures (one MJX program per task) compile once.
+TEST_WORKERS ?= 2
+XDIST    := $(if $(filter-out 0 1,$(TEST_WORKERS)),-n $(TEST_WORKERS) --dist loadfile,)
 
 TASK     ?= hopper
 PROTOCOL ?= gpu
@@ -48,12 +52,12 @@ install: $(STAMP)
 
 # pytest exits 5 when it collected no test: treat that as a failure, never as green.
 test: $(STAMP)
-	@$(BIN)/python -m pytest -q $(PYTEST_ARGS) tests; rc=$$?; \
+	@$(BIN)/python -m pytest -q $(XDIST) $(PYTEST_ARGS) tests; rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests" >&2; exit 1; fi; exit $$rc
 
 # Everything but the tests marked slow (learning runs) or mjx (MJX compiles): for use while working.
 test-fast: $(STAMP)
-	@$(BIN)/python -m pytest -q -m "not slow and not mjx" $(PYTEST_ARGS) tests; rc=$$?; \
+	@$(BIN)/python -m pytest -q $(XDIST) -m "not slow and not mjx" $(PYTEST_ARGS) tests; rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "make test-fast: pytest collected no tests" >&2; exit 1; fi; exit $$rc
 
 # The README's main command: SAC-NF and SAC side by side (two processes, one per core); two
