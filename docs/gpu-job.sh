@@ -26,6 +26,10 @@
 #                   brax-sac --quiet --task hopper --seeds 1 --first-seed 0 --out /tmp/runs/brax/hopper-brax_sac-gpu-s0
 #                   (the same for --first-seed 1, 2)" bash job.sh par 570
 #                 then, here: nfsac brax-sac --merge S0 S1 S2 --out runs/mujoco/hopper-brax_sac-gpu
+#                 The host-runner measurement (issue 22; wheels: add gymnasium==1.3.0
+#                 farama-notifications==0.0.4 to wheels.sh), as its own PAR line:
+#                   bench host --seeds 5 --steps 1500 --warmup 300 --presets gym_hopper-sacnf-paper,gym_hopper-sac-paper
+#                 (its JSON is the end of $L/par_N.log)
 #   monitor SECS  report progress until SECS are nearly used, pack results into $OUT; once the
 #                 queue is done and >300 s are left, run the cmdbuf rows
 #   cmdbuf SECS   1-seed SAC bench rows: fresh vs segment resets (CB0_EXTRA), then the same row under
