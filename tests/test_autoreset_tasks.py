@@ -1,17 +1,16 @@
-"""Every task of `envs.names()` through the training path's wrappers, AutoReset(TimeLimit(task)).
+"""The toy tasks through the training path's wrappers, AutoReset(TimeLimit(task)) (the MJX tasks'
+same test shares each task's one compiled probe in tests/test_mujoco_envs.py).
 
 The sticking-`done` defect (Brax's halfcheetah never writes `done` in its step, so a `done = 1` that
 AutoReset reported for an episode end stayed 1 and ended every later step) went unseen because every
-wrapper test used toy tasks that write `done` themselves. Here each real task runs, in one jitted
-program per task, B = 2 envs for T = 9 steps with a time limit of 3:
+wrapper test used toy tasks that write `done` themselves. Here each toy task runs, in one jitted
+program, B = 2 envs for T = 9 steps with a time limit of 3:
   env 0 starts normally: done exactly at steps 3, 6, 9, all truncations;
   env 1 starts in a terminal configuration where the task has a termination: done at step 1 (not a
   truncation), then a normal start, so truncations at steps 4 and 7.
 Every restart is checked against a start state (steps counter 0, an observation other than the
-stored `final_obs`). On the toy tasks and on hopper (termination and restart, cached starts) the
-stored `final_obs` of the first episode is also checked against the same start stepped by the
-time-limited task alone; that second scan is left out on the other MJX tasks, whose CPU cost is
-compilation (one MJX step body per scan).
+stored `final_obs`), and the stored `final_obs` of the first episode against the same start stepped
+by the time-limited task alone.
 """
 from __future__ import annotations
 
@@ -26,43 +25,21 @@ B, T, LENGTH = 2, 9, 3
 _FAST_COMPILE = {"xla_backend_optimization_level": 0, "xla_llvm_disable_expensive_passes": True}
 
 
-def _set_qpos(index, value):
-    def edit(env, state):
-        ps = state.pipeline_state
-        qpos = ps.qpos.at[index].set(value)
-        return state.replace(pipeline_state=ps.replace(qpos=qpos, q=qpos))
-    return edit
-
-
 def _pit(env, state):
     pos = jnp.asarray(env.unwrapped.pit_center, jnp.float32)
     return state.replace(pipeline_state=pos, info=dict(state.info, pos=pos))
 
 
 # task -> edit of one env's start state that makes its first step a termination (None: the task has
-# no termination). hopper/walker2d: the torso angle qpos[2] outside its healthy range; the others: the
-# free joint's height qpos[2] above the healthy range.
+# no termination)
 TERMINAL = {
     "four_goals": None,  # ends only by time limit (terminate_at_goal=False)
     "pitfall": _pit,
-    "ant": _set_qpos(2, 2.5),
-    "halfcheetah": None,
-    "hopper": _set_qpos(2, 1.0),
-    "humanoid": _set_qpos(2, 2.5),
-    "walker2d": _set_qpos(2, 1.5),
-    "humanoid_rllab": _set_qpos(2, 2.5),
-    "sparse_halfcheetah": None,
-    "sparse_humanoid": _set_qpos(2, 2.5),
-    "humanoid_flagrun": _set_qpos(2, 2.5),
-    "humanoid_flagrun_harder": _set_qpos(2, 2.5),
 }
 
 
-def test_every_task_is_covered():
-    assert set(TERMINAL) == set(envs.names())
-
-
-REFERENCE = ("four_goals", "pitfall", "hopper")
+def test_every_toy_task_is_covered():
+    assert set(TERMINAL) == set(envs.TOY_TASKS)
 
 
 def _program(name, starts):
@@ -85,18 +62,15 @@ def _program(name, starts):
             return s, (s.obs, s.reward)
 
         _, traj = jax.lax.scan(body, s0, actions)
-        if name not in REFERENCE:
-            return traj, None
         _, ref = jax.lax.scan(plain_body, s0, actions[:LENGTH])
         return traj, ref
 
     return env, jax.jit(run, compiler_options=_FAST_COMPILE)
 
 
-@pytest.mark.parametrize("name", [n if n in envs.TOY_TASKS else pytest.param(n, marks=pytest.mark.mjx)
-                                  for n in envs.names()])
+@pytest.mark.parametrize("name", sorted(TERMINAL))
 def test_auto_reset_past_time_limit_and_termination(name):
-    starts = "cached" if name in ("pitfall", "hopper") else "fresh"  # both restart modes on real tasks
+    starts = "cached" if name == "pitfall" else "fresh"  # both restart modes
     env, run = _program(name, starts)
     keys = jax.random.split(jax.random.PRNGKey(3), B)
     # random actions, so an episode's last observation differs from the start it restarts from
@@ -122,7 +96,7 @@ def test_auto_reset_past_time_limit_and_termination(name):
                 assert steps[t, i] == (t + 1) - max([e for e in ends if e <= t] + [0]), (name, i, t)
                 np.testing.assert_array_equal(obs[t, i], final_obs[t, i])
     # final_obs of the first episode is what the time-limited task alone reaches from the same start
-    first = {0: 3, 1: 1 if has_term else 3} if ref is not None else {}
+    first = {0: 3, 1: 1 if has_term else 3}
     for i, n in first.items():
         ref_obs, ref_reward = ref
         np.testing.assert_allclose(final_obs[:n, i], ref_obs[:n, i], rtol=1e-5, atol=1e-5)

@@ -1,11 +1,16 @@
-"""MJX tasks: shapes, finiteness, sparse rewards, terminations, flag moves, the harder task's start.
+"""MJX tasks through the training path's wrappers, AutoReset(TimeLimit(task)): shapes, finiteness,
+sparse rewards, terminations, flag moves, the harder task's start, and (the sticking-`done` defect:
+Brax's halfcheetah never writes `done` in its step) episode ends, truncations, stored final
+observations and restarts on every MJX task.
 
 CPU cost is compilation, so every task is compiled exactly once, as one jitted "probe": batched reset
 (B = 2), optional edits of the reset state (qpos entries, a few info entries, chosen per env by masks),
-then a T = 3 step batched rollout. All tests of a task call the same probe with arrays of the same
-shapes (module-level cache), so nothing recompiles. Reset and rollout in one program compile in about
-half the time of two separate programs, and XLA's backend optimisation is off (it halves CPU compile
-time again; the few steps run here do not need fast code).
+then a T_RUN = 9 step batched rollout of AutoReset(envs.make(name, episode_length=LENGTH = 4)). The
+task tests read its first T = 3 steps (no time limit reached there); the auto-reset test all 9. All
+tests of a task call the same probe with arrays of the same shapes (module-level cache), so nothing
+recompiles. Reset and rollout in one program compile in about half the time of two separate
+programs, and XLA's backend optimisation is off (it halves CPU compile time again; the few steps run
+here do not need fast code). The toy tasks' auto-reset test is tests/test_autoreset_tasks.py.
 """
 from __future__ import annotations
 
@@ -18,7 +23,10 @@ import envs
 
 pytestmark = pytest.mark.mjx
 
-B, T = 2, 3
+B, T = 2, 3          # envs; the steps the task tests read
+T_RUN, LENGTH = 9, 4  # steps the probe runs; the time limit (ends at 4, 8; after a termination at 1: 5, 9)
+STARTS = {"hopper": "cached"}  # the restart modes: cached starts on hopper, fresh elsewhere
+REFERENCE = ("hopper",)  # the stored final observation also checked against the time-limited task alone
 _FAST_COMPILE = {"xla_backend_optimization_level": 0, "xla_llvm_disable_expensive_passes": True}
 
 SIZES = {  # task: (observation_size, action_size)
@@ -42,10 +50,11 @@ INFO_EDITS = {  # task: editable info entries, name -> (shape, dtype)
 
 
 class Harness:
-    """One task and its single compiled probe: reset -> edits -> T steps."""
+    """One task and its single compiled probe: reset -> edits -> T_RUN steps, auto-reset."""
 
     def __init__(self, name: str):
-        self.env = envs.make(name)
+        self.name = name
+        self.env = envs.AutoReset(envs.make(name, episode_length=LENGTH), starts=STARTS.get(name, "fresh"))
         self.task = self.env.unwrapped
         self.nq = int(self.task.sys.q_size())
         self.info_spec = INFO_EDITS.get(name, {})
@@ -65,13 +74,29 @@ class Harness:
 
         def body(s, a):
             s = jax.vmap(self.env.step)(s, a)
-            return s, (s.obs, s.reward, s.done, s.metrics, s.info)
+            return s, (s.obs, s.reward, s.done, s.metrics, s.info, s.pipeline_state.qpos)
 
         final, traj = jax.lax.scan(body, start, actions)
-        return s0, final, traj
+        ref = None
+        if self.name in REFERENCE:  # TimeLimit(task) alone from the same start, to the first time limit
+            plain = self.env.env
+
+            def plain_body(s, a):
+                s = jax.vmap(plain.step)(s, a)
+                return s, (s.obs, s.reward)
+
+            ref = jax.lax.scan(plain_body, start, actions[:LENGTH])[1]
+        return start, final, traj, ref
 
     def __call__(self, qpos=None, info=None, actions=None):
-        """qpos: [B, nq] with NaN = keep; info: name -> per-env values, None = keep; actions [T, B, A]."""
+        """(edited start, state after T_RUN steps, first T steps of (obs, reward, done, metrics, info,
+        qpos)). qpos: [B, nq] with NaN = keep; info: name -> per-env values, None = keep; actions
+        [T_RUN, B, A] (default zeros)."""
+        start, final, traj, _ = self.run(qpos, info, actions)
+        return start, final, jax.tree_util.tree_map(lambda x: x[:T], traj)
+
+    def run(self, qpos=None, info=None, actions=None):
+        """As __call__, all T_RUN steps, and the reference (obs, reward) [LENGTH, B, ...] or None."""
         qset = np.zeros((B, self.nq), np.float32)
         qmask = np.zeros((B, self.nq), bool)
         if qpos is not None:
@@ -89,7 +114,7 @@ class Harness:
         unknown = set(info or {}) - set(self.info_spec)
         assert not unknown, unknown
         if actions is None:
-            actions = np.zeros((T, B, self.env.action_size), np.float32)
+            actions = np.zeros((T_RUN, B, self.env.action_size), np.float32)
         return self.probe(self.keys, qset, qmask, iset, imask, jnp.asarray(actions, jnp.float32))
 
     @property
@@ -137,10 +162,11 @@ def _avals(tree):
 def test_task_resets_and_steps(harness, name):
     h = harness(name)
     obs_size, act_size = SIZES[name]
-    assert (h.env.observation_size, h.env.action_size, h.env.episode_length) == (obs_size, act_size, 1000)
+    assert (h.env.observation_size, h.env.action_size, h.env.episode_length) == (obs_size, act_size, LENGTH)
+    assert envs.make(name).episode_length == 1000  # the default time limit
 
-    actions = jax.random.uniform(jax.random.PRNGKey(1), (T, B, act_size), minval=-1.0, maxval=1.0)
-    s0, s1, (obs, rew, done, _, info) = h(actions=actions)
+    actions = jax.random.uniform(jax.random.PRNGKey(1), (T_RUN, B, act_size), minval=-1.0, maxval=1.0)
+    s0, s1, (obs, rew, done, _, info, _) = h(actions=actions)
     assert s0.obs.shape == (B, obs_size) and np.isfinite(np.asarray(s0.obs)).all()
     assert obs.shape == (T, B, obs_size) and rew.shape == (T, B) and done.shape == (T, B)
     assert np.isfinite(np.asarray(obs)).all() and np.isfinite(np.asarray(rew)).all()
@@ -215,9 +241,13 @@ def test_humanoid_rllab_observation_reward_termination(harness):
         st = _set_qpos(s0, lambda q: np.concatenate([q[:, :2], np.array(zs)[:, None], q[:, 3:]], axis=1))
         np.testing.assert_array_equal(np.asarray(term(st.pipeline_state)), expected)
 
-    # env 0 lifted to z = 2.5 -> done; env 1 lowered to 1.26 -> feet in the floor, contact forces show
-    _, _, (obs, rew, done, metrics, _) = h(qpos=h.qpos_edit(q2=[2.5, 1.26]))
+    # env 0 lifted to z = 2.5 -> done
+    _, _, (_, _, done, *_rest) = h(qpos=h.qpos_edit(q2=[2.5, None]))
     assert np.asarray(done[0]).tolist() == [1.0, 0.0]
+    # env 0 lifted to z = 1.9 (healthy: no restart, so the metrics are the step's): it falls freely;
+    # env 1 lowered to 1.26 -> feet in the floor, contact forces show
+    _, _, (obs, rew, done, metrics, _, _) = h(qpos=h.qpos_edit(q2=[1.9, 1.26]))
+    assert np.asarray(done).max() == 0.0
     cfrc = np.asarray(obs[0, 1, nq + nv:-3])
     assert np.abs(cfrc).max() > 0.0 and np.abs(cfrc).max() <= 1.0
     recomposed = (metrics["lin_vel_reward"] + metrics["alive_bonus"] - metrics["ctrl_cost"]
@@ -233,7 +263,7 @@ def test_humanoid_rllab_observation_reward_termination(harness):
 def test_flagrun_moves_flag_when_reached(harness):
     h = harness("humanoid_flagrun")
     task = h.task
-    s0, _, (_, _, _, _, base_info) = h.base
+    s0, _, (_, _, _, _, base_info, _) = h.base
     flag0 = np.asarray(s0.info["flag"])
     torso = np.asarray(s0.pipeline_state.qpos[:, :2])
     assert (np.abs(flag0) <= np.asarray(task.flag_range)).all()
@@ -248,7 +278,7 @@ def test_flagrun_moves_flag_when_reached(harness):
 
     # env 0: flag under the torso (reached on the first step); env 1: flag about to time out
     edits = {"flag": [torso[0], None], "flag_steps": [None, task.flag_timeout - 1]}
-    _, _, (obs, rew, done, metrics, info) = h(info=edits)
+    _, _, (obs, rew, done, metrics, info, _) = h(info=edits)
     assert np.asarray(metrics["flags_reached"][0])[0] == 1.0
     moved = np.asarray(info["flag"][0])
     assert np.linalg.norm(moved[0] - torso[0]) > 1e-3 and np.linalg.norm(moved[1] - flag0[1]) > 1e-3
@@ -262,7 +292,7 @@ def test_flagrun_moves_flag_when_reached(harness):
 def test_flagrun_harder_lies_down_is_pushed_and_times_out_on_ground(harness):
     h = harness("humanoid_flagrun_harder")
     task = h.task
-    s0, s1, (obs, rew, done, _, info) = h.base
+    s0, _, (obs, rew, done, _, info, qpos_t) = h.base
     qpos = np.asarray(s0.pipeline_state.qpos)
     assert (qpos[:, 2] < 0.45).all()
     # the torso's long (z) axis is horizontal: lying down
@@ -273,16 +303,68 @@ def test_flagrun_harder_lies_down_is_pushed_and_times_out_on_ground(harness):
 
     # lying on the ground does not end the episode at the start, and the body rests on the floor
     assert np.asarray(done).max() == 0.0
-    assert (np.asarray(s1.pipeline_state.qpos[:, 2]) < 0.6).all()
-    assert (np.asarray(s1.pipeline_state.qpos[:, 2]) > 0.0).all()
+    assert (np.asarray(qpos_t[-1][:, 2]) < 0.6).all()
+    assert (np.asarray(qpos_t[-1][:, 2]) > 0.0).all()
     assert np.asarray(info["ground_steps"][-1]).tolist() == [T, T]
     assert np.abs(np.asarray(info["push"])).max() == 0.0  # no pushes before frame 100
 
     # env 0: a push frame while the ground counter is 0 -> kicked; env 1: 169 steps on the ground -> ends
-    _, _, (_, rew, done, _, info) = h(info={"frame": [120, 121], "ground_steps": [0, 169]})
+    _, _, (_, rew, done, _, info, _) = h(info={"frame": [120, 121], "ground_steps": [0, 169]})
     push = np.asarray(info["push"][0])
     speed = np.linalg.norm(push[0, :2])
     assert task.push_speed[0] - 0.05 <= speed <= task.push_speed[1] + 0.05
     assert np.abs(push[1]).max() == 0.0
     assert np.asarray(done[0]).tolist() == [0.0, 1.0]
     assert np.isfinite(np.asarray(rew)).all()
+
+
+# ------------------------------------------------------------------------- auto-reset on every MJX task
+
+# task -> qpos[2] of env 1's start that makes its first step a termination (None: the task has no
+# termination). hopper/walker2d: the torso angle outside its healthy range; the others: the free
+# joint's height above the healthy range.
+TERMINAL_Z = {"ant": 2.5, "halfcheetah": None, "hopper": 1.0, "humanoid": 2.5, "walker2d": 1.5,
+              "humanoid_rllab": 2.5, "sparse_halfcheetah": None, "sparse_humanoid": 2.5,
+              "humanoid_flagrun": 2.5, "humanoid_flagrun_harder": 2.5}
+
+
+def test_every_mjx_task_is_covered():
+    assert set(SIZES) == set(TERMINAL_Z) == set(envs.names()) - set(envs.TOY_TASKS)
+
+
+@pytest.mark.parametrize("name", list(SIZES))
+def test_auto_reset_past_time_limit_and_termination(harness, name):
+    """env 0 starts normally: done exactly at steps 4 and 8, both truncations; env 1 starts in a
+    terminal configuration where the task has a termination: done at step 1 (not a truncation),
+    then truncations at 5 and 9. Every restart is a start state (steps counter 0, an observation
+    other than the stored final one)."""
+    h = harness(name)
+    z = TERMINAL_Z[name]
+    # random actions, so an episode's last observation differs from the start it restarts from
+    actions = jax.random.uniform(jax.random.PRNGKey(4), (T_RUN, B, h.env.action_size), minval=-1.0, maxval=1.0)
+    _, _, traj, ref = jax.device_get(h.run(qpos=None if z is None else h.qpos_edit(q2=[None, z]), actions=actions))
+    obs, reward, done, _, info, _ = traj
+    trunc, final_obs, steps = info["truncation"], info["final_obs"], info["steps"]
+    ends0 = [4, 8]
+    ends1 = [1, 5, 9] if z is not None else ends0
+    for i, ends in enumerate((ends0, ends1)):
+        got = [t + 1 for t in range(T_RUN) if done[t, i] == 1.0]
+        assert got == ends, (name, i, got)
+        assert set(np.unique(done[:, i])) <= {0.0, 1.0}
+        # a time-limit end is a truncation; a termination is not
+        want_trunc = [1.0 if (t + 1) in ends and not (z is not None and i == 1 and t == 0) else 0.0
+                      for t in range(T_RUN)]
+        np.testing.assert_array_equal(trunc[:, i], want_trunc, err_msg=f"{name} env {i}")
+        for t in range(T_RUN):
+            if done[t, i]:  # the restart: a start state, not the observation the step reached
+                assert steps[t, i] == 0, (name, i, t)
+                assert not np.allclose(obs[t, i], final_obs[t, i]), (name, i, t)
+            else:
+                assert steps[t, i] == (t + 1) - max([e for e in ends if e <= t] + [0]), (name, i, t)
+                np.testing.assert_array_equal(obs[t, i], final_obs[t, i])
+    if ref is not None:  # the first episode's final_obs is what the time-limited task alone reaches
+        ref_obs, ref_reward = ref
+        for i, n in {0: LENGTH, 1: 1 if z is not None else LENGTH}.items():
+            np.testing.assert_allclose(final_obs[:n, i], ref_obs[:n, i], rtol=1e-5, atol=1e-5)
+            np.testing.assert_allclose(reward[:n, i], ref_reward[:n, i], rtol=1e-5, atol=1e-5)
+    assert np.isfinite(obs).all() and np.isfinite(final_obs).all() and np.isfinite(reward).all()
