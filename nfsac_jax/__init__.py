@@ -20,19 +20,29 @@ def train(config=None, *, resume: bool = False, overwrite: bool = False, progres
 
     `config` is a `Config`, a dict of fields, a preset name, or None (the env's default preset);
     keyword overrides apply on top. Bad values raise `ConfigError` before anything compiles.
+    A `sweep` with structural fields (e.g. sweep={"flows": [1, 4], "alpha": [0.05, 0.1]}) runs one
+    program per structural setting and returns a `structural.Result` (nfsac_jax/structural.py).
     """
     import dataclasses
 
+    from nfsac_jax import sweep as sweep_lib
     from nfsac_jax.config import Config, resolve
     from nfsac_jax.runner import run
 
     if isinstance(config, Config):
         cfg = dataclasses.replace(config, **overrides) if overrides else config
+        cfg = dataclasses.replace(cfg, sweep=sweep_lib.normalise(cfg.sweep))
     elif isinstance(config, dict):
         merged = dict(config, **overrides)
         cfg = resolve(merged.pop("preset", None), **merged)
     else:
         cfg = resolve(config, **overrides)
+    continuous, grid = sweep_lib.split(cfg.sweep)
+    cfg = dataclasses.replace(cfg, sweep=continuous)
+    if grid:
+        from nfsac_jax import structural
+
+        return structural.run(cfg, grid, resume=resume, overwrite=overwrite, progress=progress)
     return run(cfg, resume=resume, overwrite=overwrite, progress=progress)
 
 

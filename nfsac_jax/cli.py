@@ -112,9 +112,12 @@ def build_parser() -> argparse.ArgumentParser:
         train.add_argument(flag, dest=dest, type=str if dest in ("hidden", "critic_hidden") else typ, help=text)
     train.add_argument("--autotune", action="store_true", default=None, help="learn alpha (target entropy -|A|)")
     train.add_argument("--sweep", action="append", metavar="FIELD=V1,V2,...",
-                       help="sweep a continuous hyperparameter in the same program (repeatable: the grid of all "
-                       "--sweep flags x --seeds agents); FIELD: alpha, lr, lr_q, lr_v, lr_theta, lr_phi, lr_alpha, "
-                       "tau, gamma, reward_scale, flow_weight_decay, target_entropy")
+                       help="sweep a hyperparameter (repeatable: the grid of all --sweep flags). Continuous "
+                       "FIELDs train their grid x --seeds agents in one program: alpha, lr, lr_q, lr_v, lr_theta, "
+                       "lr_phi, lr_alpha, tau, gamma, reward_scale, flow_weight_decay, target_entropy. Structural "
+                       "FIELDs run one program per setting, one after another, each in --out/FIELD=VALUE/: algo, "
+                       "policy, base, critic, flows, hidden, critic_hidden (widths joined by x: hidden=64x64,256), "
+                       "num_envs, updates_per_iter, batch_size, buffer_size")
     train.add_argument("--resume", action="store_true", help="continue the run in --out from its latest checkpoint")
     train.add_argument("--overwrite", action="store_true", help="replace a non-empty --out folder")
     train.add_argument("--quiet", action="store_true", help="no progress output")
@@ -165,36 +168,48 @@ def _cmd_train(args) -> int:
     for name, flag in (("hidden", "--hidden"), ("critic_hidden", "--critic-hidden")):
         if overrides[name] is not None:
             overrides[name] = _sizes(overrides[name], flag)
+    grid = ()  # structural sweep: one program per setting (nfsac_jax/structural.py)
     try:
         if args.sweep:
-            from nfsac_jax.sweep import parse
+            from nfsac_jax.sweep import parse, split
 
-            overrides["sweep"] = parse(args.sweep)
-        cfg = validate(resolve(args.preset, **overrides))
+            overrides["sweep"], grid = split(parse(args.sweep))
+        cfg = resolve(args.preset, **overrides)
+        if grid:
+            from nfsac_jax import structural
+
+            structural.check(cfg, grid)  # every setting, before anything compiles
+        else:
+            cfg = validate(cfg)
     except ConfigError as err:
         return _bad(str(err))
     from nfsac_jax.runner import NonFiniteError, run
 
     try:  # run() checks the output folder and the memory before anything compiles
-        result = run(cfg, resume=args.resume, overwrite=args.overwrite, progress=not args.quiet,
-                     tensorboard=args.tensorboard)
+        if grid:
+            result = structural.run(cfg, grid, resume=args.resume, overwrite=args.overwrite,
+                                    progress=not args.quiet, tensorboard=args.tensorboard)
+        else:
+            result = run(cfg, resume=args.resume, overwrite=args.overwrite, progress=not args.quiet,
+                         tensorboard=args.tensorboard)
     except ConfigError as err:
         return _bad(str(err))
     except NonFiniteError as err:
         print(f"nfsac: error: {err}", file=sys.stderr)
         return EXIT_NONFINITE
     s = result.summary
+    where = f", run folder {cfg.out}" if cfg.out else ""
     if "settings" in s:  # a sweep: one line per setting
         from nfsac_jax.sweep import label
 
         for point in s["settings"]:
             print(f"{label(point['hparams'])}: best eval return {point['max_eval_return_mean']:.2f} +- "
                   f"{point['max_eval_return_std']:.2f} over {cfg.seeds} seeds")
-        print(f"done: {len(s['settings'])} settings x {cfg.seeds} seeds, {s['wall_s']:.1f}s"
-              + (f", run folder {cfg.out}" if cfg.out else ""))
+        runs = f" in {len(s['runs'])} programs" if grid else ""
+        print(f"done: {len(s['settings'])} settings{runs} x {cfg.seeds} seeds, {s['wall_s']:.1f}s{where}")
         return 0
     print(f"done: best eval return {s['max_eval_return_mean']:.2f} +- {s['max_eval_return_std']:.2f} "
-          f"over {cfg.seeds} seeds, {s['wall_s']:.1f}s" + (f", run folder {cfg.out}" if cfg.out else ""))
+          f"over {cfg.seeds} seeds, {s['wall_s']:.1f}s{where}")
     return 0
 
 
@@ -207,7 +222,9 @@ def _cmd_analyse(args) -> int:
             return _bad(f"{name}: must be an integer >= 1, got {getattr(args, name)}")
     for need in ("config.json", "policy.msgpack"):
         if not os.path.isfile(os.path.join(args.run, need)):
-            return _bad(f"run: {args.run!r} is not a finished run folder (no {need})")
+            from nfsac_jax.structural import hint
+
+            return _bad(f"run: {args.run!r} is not a finished run folder (no {need}){hint(args.run)}")
     seeds = None
     if args.seeds:
         try:
@@ -249,6 +266,14 @@ def _cmd_figure(args) -> int:
 
     if args.kind not in FIGURES:
         return _bad(f"figure: unknown figure {args.kind!r}; allowed: {', '.join(FIGURES)}")
+    out = args.out or (None if args.kind == "all" else args.runs[0])
+    if args.kind != "all":  # a structural sweep's top folder: its runs, one line (curves) or PNG each
+        from nfsac_jax.structural import expand
+
+        args.runs = expand(args.runs)
+        if not args.runs:
+            print("figure: no run of the structural sweep has started; nothing drawn", file=sys.stderr)
+            return 0
     for run in args.runs:
         if args.kind == "all":
             if not os.path.isdir(run):
@@ -268,7 +293,6 @@ def _cmd_figure(args) -> int:
                     seeds = json.load(f).get("seeds", 1)
                 if not 0 <= args.seed < seeds:
                     return _bad(f"seed: must be in [0, {seeds - 1}] (run {run!r} has {seeds} seeds), got {args.seed}")
-    out = args.out or (None if args.kind == "all" else args.runs[0])
     if args.kind == "curves":
         paths = FIGURES[args.kind](args.runs, out)
     else:
@@ -301,8 +325,10 @@ def _cmd_render(args) -> int:
 def _cmd_tensorboard(args) -> int:
     import os
 
+    from nfsac_jax.structural import expand
     from nfsac_jax.tensorboard import write_run
 
+    args.runs = expand(args.runs)  # a structural sweep: each of its runs
     for run in args.runs:
         if not os.path.isfile(os.path.join(run, "metrics.csv")):
             return _bad(f"runs: {run!r} is not a run folder (no metrics.csv)")

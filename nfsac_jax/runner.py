@@ -453,7 +453,9 @@ def _run_config(run_dir) -> Config:
         raise FileNotFoundError(f"run_dir: {run_dir!r} is a file, {_NOT_A_RUN}")
     for name in ("config.json", "policy.msgpack"):
         if not os.path.isfile(os.path.join(run_dir, name)):
-            raise FileNotFoundError(f"run_dir: {run_dir!r} has no {name}: {_NOT_A_RUN}")
+            from nfsac_jax.structural import hint
+
+            raise FileNotFoundError(f"run_dir: {run_dir!r} has no {name}: {_NOT_A_RUN}{hint(run_dir)}")
     try:
         with open(os.path.join(run_dir, "config.json")) as f:
             saved = json.load(f)

@@ -70,3 +70,16 @@ class Layout:
             return inner(*args)
 
         return jax.jit(sharded, donate_argnums=donate, out_shardings=self.agents)
+
+
+def is_primary() -> bool:
+    """Whether this process writes the run's files (process 0; the only one without jax.distributed)."""
+    return jax.process_index() == 0
+
+
+def barrier(name: str) -> None:
+    """Wait until every process gets here (nothing to wait for in one process)."""
+    if jax.process_count() > 1:
+        from jax.experimental import multihost_utils
+
+        multihost_utils.sync_global_devices(name)

@@ -6,8 +6,10 @@ the grid is their product, the last field varying fastest. Agent `a` of a run is
 each point of a sweep is the plain run with that point's values. The swept values enter the
 compiled program as traced inputs (`trainer.HParams`), so the whole grid is one compile.
 
-Only continuous hyperparameters can be swept here (SWEEPABLE); `lr` sets every group's rate that
-the config leaves unset (None), as `--lr` does.
+Only continuous hyperparameters can be swept in one program (SWEEPABLE); `lr` sets every group's
+rate that the config leaves unset (None), as `--lr` does. Structural fields (STRUCTURAL: they change
+the program's shapes or code) are swept by nfsac_jax/structural.py, one program per setting; `parse`
+reads both kinds and `split` separates them.
 """
 from __future__ import annotations
 
@@ -22,28 +24,62 @@ from nfsac_jax.config import Config, ConfigError
 
 SWEEPABLE = ("alpha", "lr", "lr_q", "lr_v", "lr_theta", "lr_phi", "lr_alpha", "tau", "gamma", "reward_scale",
              "flow_weight_decay", "target_entropy")
+# structural field -> how a value is written on the command line: "str", "int" or "sizes" (layer
+# widths joined by x, e.g. 64x64; a comma separates values, so it cannot separate widths)
+STRUCTURAL = {"algo": "str", "policy": "str", "base": "str", "critic": "str", "flows": "int", "hidden": "sizes",
+              "critic_hidden": "sizes", "num_envs": "int", "updates_per_iter": "int", "batch_size": "int",
+              "buffer_size": "int"}
+
+
+def _allowed_fields() -> str:
+    return (f"in one program: {', '.join(SWEEPABLE)}; one program per value: {', '.join(STRUCTURAL)}")
+
+
+def _parse_value(name: str, text: str, spec: str):
+    text = text.strip()
+    kind = STRUCTURAL.get(name, "float")
+    try:
+        if kind == "float":
+            return float(text)
+        if kind == "int":
+            return int(text)
+        if kind == "sizes":
+            if not text:
+                return ()
+            return tuple(int(w) for w in text.split("x"))
+    except ValueError:
+        what = {"float": "a number", "int": "an integer",
+                "sizes": "layer widths joined by x (e.g. 64x64)"}[kind]
+        raise ConfigError("sweep", f"{name}: {text!r} is not {what} (in {spec!r})") from None
+    if not text:
+        raise ConfigError("sweep", f"{name}: an empty value (in {spec!r})")
+    return text
 
 
 def parse(specs) -> tuple:
-    """['alpha=0.02,0.05', 'lr_phi=1e-4'] -> (('alpha', (0.02, 0.05)), ('lr_phi', (1e-4,))).
-    Raises ConfigError('sweep', ...) naming the spec and what is allowed."""
+    """['alpha=0.02,0.05', 'hidden=64x64,256'] -> (('alpha', (0.02, 0.05)), ('hidden', ((64, 64), (256,)))).
+    Continuous values are floats, structural ones of their field's kind (STRUCTURAL). Raises
+    ConfigError('sweep', ...) naming the spec and what is allowed."""
     out, seen = [], set()
     for spec in specs or ():
         name, sep, values = str(spec).partition("=")
         name = name.strip().replace("-", "_")
         if not sep or not name or not values.strip():
             raise ConfigError("sweep", f"expected FIELD=V1,V2,... (e.g. alpha=0.02,0.05), got {spec!r}")
-        parsed = []
-        for text in values.split(","):
-            try:
-                parsed.append(float(text))
-            except ValueError:
-                raise ConfigError("sweep", f"{name}: {text.strip()!r} is not a number (in {spec!r})") from None
+        if name not in SWEEPABLE and name not in STRUCTURAL:
+            raise ConfigError("sweep", f"cannot sweep {name!r}; allowed: {_allowed_fields()}")
+        parsed = [_parse_value(name, text, spec) for text in values.split(",")]
         if name in seen:
             raise ConfigError("sweep", f"{name} is swept twice; give its values once, comma separated")
         seen.add(name)
         out.append((name, tuple(parsed)))
     return tuple(out)
+
+
+def split(pairs) -> tuple[tuple, tuple]:
+    """(continuous pairs, structural pairs) of `parse` or `normalise` output, each in the given order."""
+    pairs = tuple(pairs)
+    return (tuple(p for p in pairs if p[0] not in STRUCTURAL), tuple(p for p in pairs if p[0] in STRUCTURAL))
 
 
 def normalise(sweep) -> tuple:
@@ -67,8 +103,12 @@ def check(cfg: Config) -> None:
     from nfsac_jax.config import validate
 
     for name, values in cfg.sweep:
+        if name in STRUCTURAL:
+            raise ConfigError("sweep", f"cannot sweep {name!r} in one program (a structural field: one run per value, "
+                              f"by `nfsac train --sweep` or nfsac_jax.train(sweep=...)); allowed in one program: "
+                              f"{', '.join(SWEEPABLE)}")
         if name not in SWEEPABLE:
-            raise ConfigError("sweep", f"cannot sweep {name!r} in one program; allowed: {', '.join(SWEEPABLE)}")
+            raise ConfigError("sweep", f"cannot sweep {name!r}; allowed: {_allowed_fields()}")
         if not values:
             raise ConfigError("sweep", f"{name}: needs at least one value")
         for v in values:
@@ -134,9 +174,18 @@ def row_point(point: dict) -> dict:
     return {column(k): v for k, v in point.items()}
 
 
+def fmt(value) -> str:
+    """A swept value as written on the command line: 0.02, 4, radial, 64x64."""
+    if isinstance(value, (list, tuple)):
+        return "x".join(str(int(w)) for w in value)
+    if isinstance(value, float):
+        return f"{value:g}"
+    return str(value)
+
+
 def label(point: dict) -> str:
     """'alpha=0.02, lr_phi=0.0001' ('' for a plain run)."""
-    return ", ".join(f"{k}={v:g}" for k, v in point.items())
+    return ", ".join(f"{k}={fmt(v)}" for k, v in point.items())
 
 
 def setting_of_row(row: dict, cfg: Config) -> tuple:

@@ -26,14 +26,21 @@ def find_runs(roots) -> dict[str, str]:
     """preset name -> run folder (the most recently finished one if several). A preset with no
     finished folder (summary.json) maps to its newest unfinished one (metrics.csv only: a run
     stopped or still going), read by `_summary_of`; finished folders always win."""
+    from nfsac_jax import structural
+
     found, unfinished = {}, {}
     for root in roots:
-        for folder, _, files in os.walk(root):
-            stamp = "summary.json" if "summary.json" in files else "metrics.csv"
-            if "config.json" not in files or stamp not in files:
-                continue
-            with open(os.path.join(folder, "config.json")) as f:
-                preset = json.load(f).get("preset")
+        for folder, dirs, files in os.walk(root):
+            if structural.PLAN in files:  # a structural sweep counts as one run, of its shared preset
+                dirs[:] = []  # its runs are read through it (structural.summary_of)
+                stamp = "summary.json" if "summary.json" in files else structural.PLAN
+                preset = structural.read_plan(folder)["config"].get("preset")
+            else:
+                stamp = "summary.json" if "summary.json" in files else "metrics.csv"
+                if "config.json" not in files or stamp not in files:
+                    continue
+                with open(os.path.join(folder, "config.json")) as f:
+                    preset = json.load(f).get("preset")
             pool = found if stamp == "summary.json" else unfinished
             mtime = lambda d: os.path.getmtime(os.path.join(d, stamp))  # noqa: E731
             if preset and (preset not in pool or mtime(folder) > mtime(pool[preset])):
@@ -44,7 +51,12 @@ def find_runs(roots) -> dict[str, str]:
 def _summary_of(folder: str) -> dict:
     """summary.json of a finished run; for an unfinished one, the same figures from its
     metrics.csv (runner.summarize over the evaluations so far), with "finished": False and the
-    step of the last evaluated policy (0: none yet)."""
+    step of the last evaluated policy (0: none yet). A structural sweep's top folder: every
+    setting of its runs (structural.summary_of)."""
+    from nfsac_jax import structural
+
+    if structural.is_sweep(folder):
+        return structural.summary_of(folder)
     path = os.path.join(folder, "summary.json")
     if os.path.exists(path):
         with open(path) as f:

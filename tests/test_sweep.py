@@ -125,7 +125,8 @@ def test_sweep_run_folder_resume_tables_curves(pure, tmp_path):
 @pytest.mark.parametrize("flags, expect", [
     (["--sweep", "alpha=-1"], "sweep alpha: must be a finite number >= 0"),
     (["--sweep", "tau=0.5,2"], "sweep tau: must be in (0, 1]"),
-    (["--sweep", "policy=1,2"], "cannot sweep 'policy' in one program; allowed: alpha, lr,"),
+    (["--sweep", "policy=1,2"], "sweep policy: got '1'; allowed: gaussian, radial, planar, iaf"),
+    (["--sweep", "episode_length=10"], "cannot sweep 'episode_length'; allowed: in one program: alpha, lr,"),
     (["--sweep", "alpha"], "sweep: expected FIELD=V1,V2"),
     (["--sweep", "alpha=0.1,x"], "sweep: alpha: 'x' is not a number"),
     (["--sweep", "alpha=0.1,0.1"], "appears twice"),
