@@ -118,6 +118,12 @@ def build_parser() -> argparse.ArgumentParser:
                        "FIELDs run one program per setting, one after another, each in --out/FIELD=VALUE/: algo, "
                        "policy, base, critic, flows, hidden, critic_hidden (widths joined by x: hidden=64x64,256), "
                        "num_envs, updates_per_iter, batch_size, buffer_size")
+    train.add_argument("--coordinator", metavar="HOST:PORT|auto",
+                       help="several processes (one per host, each given the same command): process 0's host and a "
+                       "free port, or auto (JAX's cluster detection: Slurm, Open MPI, TPU); with HOST:PORT also "
+                       "--num-processes and --process-id")
+    train.add_argument("--num-processes", type=int, help="with --coordinator: how many processes")
+    train.add_argument("--process-id", type=int, help="with --coordinator: this process's number, 0 to P-1")
     train.add_argument("--resume", action="store_true", help="continue the run in --out from its latest checkpoint")
     train.add_argument("--overwrite", action="store_true", help="replace a non-empty --out folder")
     train.add_argument("--quiet", action="store_true", help="no progress output")
@@ -181,6 +187,12 @@ def _cmd_train(args) -> int:
             structural.check(cfg, grid)  # every setting, before anything compiles
         else:
             cfg = validate(cfg)
+        if args.coordinator is not None:  # after the config checks, before anything touches the devices
+            from nfsac_jax.sharding import initialize
+
+            initialize(args.coordinator, args.num_processes, args.process_id)
+        elif args.num_processes is not None or args.process_id is not None:
+            raise ConfigError("coordinator", "--num-processes and --process-id need --coordinator HOST:PORT")
     except ConfigError as err:
         return _bad(str(err))
     from nfsac_jax.runner import NonFiniteError, run
@@ -197,6 +209,10 @@ def _cmd_train(args) -> int:
     except NonFiniteError as err:
         print(f"nfsac: error: {err}", file=sys.stderr)
         return EXIT_NONFINITE
+    from nfsac_jax.sharding import is_primary
+
+    if not is_primary():  # several processes: process 0 reports
+        return 0
     s = result.summary
     where = f", run folder {cfg.out}" if cfg.out else ""
     if "settings" in s:  # a sweep: one line per setting

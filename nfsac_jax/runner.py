@@ -127,7 +127,7 @@ def _config_diff(saved: dict, cfg: Config) -> Optional[str]:
 
 
 def _device_memory_bytes() -> Optional[int]:
-    dev = jax.devices()[0]
+    dev = jax.local_devices()[0]  # one of this process's own (the first global one may be another's)
     try:
         stats = dev.memory_stats()
         if stats and "bytes_limit" in stats:
@@ -268,8 +268,8 @@ def _drained_rows(program: Program, state, agents: list, wall_s: float, last_ckp
     """Rows of the evaluations in flight at the end of a run (eval_mode overlap), finished by
     `Program.drain`; oldest first. Training metrics are empty in these rows."""
     drain = layout.jit(jax.vmap(program.drain)) if layout is not None else jax.jit(jax.vmap(program.drain))
-    means, stds, started = jax.device_get(drain(state))
-    steps, updates = np.asarray(state.env_steps), np.asarray(state.updates)
+    means, stds, started = sharding.gather(drain(state))
+    steps, updates = sharding.gather((state.env_steps, state.updates))
     rows = []
     for c in range(started.shape[1]):
         for s in range(len(agents)):
@@ -321,11 +321,16 @@ def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bo
 
     out = cfg.out
     mngr = None
+    # With several processes (jax.distributed) process 0 writes the files, all of them checkpoint.
+    primary = sharding.is_primary()
     if out is not None:
-        if overwrite and not resume and os.path.isdir(out):
-            shutil.rmtree(out)
-        os.makedirs(out, exist_ok=True)
-        atomic_write(os.path.join(out, "config.json"), json.dumps(cfg.to_dict(), indent=2))
+        sharding.barrier("nfsac-run-checked")  # every process has checked the folder before any writes
+        if primary:
+            if overwrite and not resume and os.path.isdir(out):
+                shutil.rmtree(out)
+            os.makedirs(out, exist_ok=True)
+            atomic_write(os.path.join(out, "config.json"), json.dumps(cfg.to_dict(), indent=2))
+        sharding.barrier("nfsac-run-prepared")
         mngr = ckpt.manager(os.path.join(out, "checkpoints"), cfg.keep)
 
     # Every agent (setting x seed) gets its seed's key and, in a sweep, its setting's hyperparameters
@@ -353,15 +358,16 @@ def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bo
     t0 = time.perf_counter()
     wall = lambda: wall_before + time.perf_counter() - t0
     done_steps = rows[-1]["env_steps"] if rows else 0
-    bar = Progress(cfg.steps, stream, progress)
+    bar = Progress(cfg.steps, stream, progress and primary)
     last_ckpt = None
     if mngr is not None and mngr.latest_step() is not None:
         last_ckpt = os.path.join(out, "checkpoints", str(mngr.latest_step()))
     ckpt_every = cfg.checkpoint_every or cfg.eval_every
 
     while done_steps < cfg.steps:
-        state, m = segment(state, program.analyse_now(done_steps + cfg.eval_every), hparams)
-        m = jax.device_get(m)  # the only host sync: once per segment
+        analyse = layout.put_replicated(program.analyse_now(done_steps + cfg.eval_every))
+        state, m = segment(state, analyse, hparams)
+        m = sharding.gather(m)  # the only host sync: once per segment
         bad = _nonfinite(m)
         if bad is not None:
             seed, _, label = agents[bad[1]]
@@ -371,9 +377,10 @@ def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bo
         returns = np.asarray(m["eval_return"])
         bar.update(done_steps, float(returns.mean()), float(returns.std()), wall())
         if out is not None:
-            atomic_write(os.path.join(out, "metrics.csv"), _csv_text(rows, swept))
-            if tensorboard:  # host side, from the CSV just written (nfsac_jax/tensorboard.py)
-                write_tensorboard(out)
+            if primary:
+                atomic_write(os.path.join(out, "metrics.csv"), _csv_text(rows, swept))
+                if tensorboard:  # host side, from the CSV just written (nfsac_jax/tensorboard.py)
+                    write_tensorboard(out)
             if done_steps % ckpt_every == 0 or done_steps >= cfg.steps:
                 save_policy(out, state.params["policy"])
                 ckpt.save(mngr, done_steps, state, {
@@ -382,23 +389,29 @@ def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bo
 
     if cfg.eval_mode == "overlap":  # the evaluations still in flight, finished here
         rows.extend(_drained_rows(program, state, agents, wall(), last_ckpt, layout))
-        if out is not None:
+        if out is not None and primary:
             atomic_write(os.path.join(out, "metrics.csv"), _csv_text(rows, swept))
             if tensorboard:  # host side, from the CSV just written (nfsac_jax/tensorboard.py)
                 write_tensorboard(out)
     summary = summarize_sweep(rows, cfg, wall()) if swept else summarize(rows, cfg.seeds, wall())
-    summary["policy_params"] = count_params(jax.tree_util.tree_map(lambda x: x[0], state.params["policy"]))
+    # several processes: every agent's policy on the host (each process sees only its own devices')
+    policy = state.params["policy"] if jax.process_count() == 1 else sharding.gather(state.params["policy"])
+    summary["policy_params"] = count_params(jax.tree_util.tree_map(lambda x: x[0], policy))
     # toy tasks: the per-seed measures of the sampled policy (goals reached per seed, pitfall
     # outcome shares), so a sweep can be ranked by them (nfsac table toy)
-    summary.update(toy_metrics.summary_fields(program, state.params["policy"], cfg.env))
+    summary.update(toy_metrics.summary_fields(program, policy, cfg.env))
     if out is not None:
-        atomic_write(os.path.join(out, "summary.json"), json.dumps(summary, indent=2))
+        if primary:
+            atomic_write(os.path.join(out, "summary.json"), json.dumps(summary, indent=2))
         mngr.close()
     return Result(cfg, rows, summary, state, program, out)
 
 
 def save_policy(out: str, policy_params) -> None:
-    atomic_write(os.path.join(out, "policy.msgpack"), serialization.to_bytes(jax.device_get(policy_params)))
+    """policy.msgpack of every agent; with several processes every one gathers, process 0 writes."""
+    host = sharding.gather(policy_params)
+    if sharding.is_primary():
+        atomic_write(os.path.join(out, "policy.msgpack"), serialization.to_bytes(host))
 
 
 # ---------------------------------------------------------------- loading a trained agent
