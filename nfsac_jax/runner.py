@@ -309,6 +309,7 @@ def _nonfinite(m: dict) -> Optional[tuple[str, int, int]]:
 # ---------------------------------------------------------------- the run
 def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bool = True, stream=None,
         tensorboard: bool = False) -> Result:
+    sharding.barrier("run-start")  # several processes: the checks below read orbax, whose managers may run collectives
     cfg = validate(cfg)
     agents = _agent_fields(cfg)
     n_devices = sharding.resolve_devices(cfg.devices, len(agents))
@@ -324,13 +325,13 @@ def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bo
     # With several processes (jax.distributed) process 0 writes the files, all of them checkpoint.
     primary = sharding.is_primary()
     if out is not None:
-        sharding.barrier("nfsac-run-checked")  # every process has checked the folder before any writes
+        sharding.barrier("run-checked")  # every process has checked the folder before any writes
         if primary:
             if overwrite and not resume and os.path.isdir(out):
                 shutil.rmtree(out)
             os.makedirs(out, exist_ok=True)
             atomic_write(os.path.join(out, "config.json"), json.dumps(cfg.to_dict(), indent=2))
-        sharding.barrier("nfsac-run-prepared")
+        sharding.barrier("run-prepared")
         mngr = ckpt.manager(os.path.join(out, "checkpoints"), cfg.keep)
 
     # Every agent (setting x seed) gets its seed's key and, in a sweep, its setting's hyperparameters
@@ -346,6 +347,7 @@ def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bo
     wall_before = 0.0
     if meta is not None:
         template = layout.abstract(jax.eval_shape(init, keys, hparams))
+        sharding.barrier("restore")
         try:
             state, meta = ckpt.restore(os.path.join(out, "checkpoints"), template)
         except ckpt.CheckpointError as err:
@@ -383,6 +385,7 @@ def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bo
                     write_tensorboard(out)
             if done_steps % ckpt_every == 0 or done_steps >= cfg.steps:
                 save_policy(out, state.params["policy"])
+                sharding.barrier("save")
                 ckpt.save(mngr, done_steps, state, {
                     "config": cfg.to_dict(), "env_steps": done_steps, "rows": rows, "wall_s": wall()})
                 last_ckpt = os.path.join(out, "checkpoints", str(done_steps))
@@ -403,6 +406,7 @@ def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bo
     if out is not None:
         if primary:
             atomic_write(os.path.join(out, "summary.json"), json.dumps(summary, indent=2))
+        sharding.barrier("close")
         mngr.close()
     return Result(cfg, rows, summary, state, program, out)
 

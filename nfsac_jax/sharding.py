@@ -17,7 +17,7 @@ global arrays from every process (checkpoint.py). Tested with 2 CPU processes on
 """
 from __future__ import annotations
 
-from functools import partial
+import itertools
 
 import jax
 import numpy as np
@@ -100,12 +100,19 @@ def is_primary() -> bool:
     return jax.process_index() == 0
 
 
-def barrier(name: str) -> None:
-    """Wait until every process gets here (nothing to wait for in one process)."""
-    if jax.process_count() > 1:
-        from jax.experimental import multihost_utils
+_BARRIERS = itertools.count()
+BARRIER_TIMEOUT_S = 4 * 3600  # a process may compile for a long time before it gets there
 
-        multihost_utils.sync_global_devices(name)
+
+def barrier(name: str) -> None:
+    """Wait until every process gets here (nothing to wait for in one process). A barrier of the
+    coordination service, not a collective: on the CPU, gloo gives a new collective 30 s for every
+    process to arrive (seen when one process compiled longer), so every collective of the run
+    (gather, orbax's own) comes right after one of these."""
+    if jax.process_count() > 1:
+        from orbax.checkpoint import multihost
+
+        multihost.get_barrier_sync_fn()(key=f"nfsac-{name}-{next(_BARRIERS)}", timeout_ms=BARRIER_TIMEOUT_S * 1000)
 
 
 def gather(tree):
@@ -115,6 +122,7 @@ def gather(tree):
         return jax.device_get(tree)
     from jax.experimental import multihost_utils
 
+    barrier("gather")
     return multihost_utils.process_allgather(tree, tiled=True)
 
 

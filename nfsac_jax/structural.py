@@ -306,7 +306,7 @@ def run(cfg: Config, grid, resume: bool = False, overwrite: bool = False, progre
 
     primary = sharding.is_primary()
     if cfg.out is not None:
-        sharding.barrier("nfsac-structural-checked")  # every process checked before any writes
+        sharding.barrier("structural-checked")  # every process checked before any writes
         if primary:
             if overwrite and not resume and os.path.isdir(cfg.out):
                 shutil.rmtree(cfg.out)
@@ -314,7 +314,7 @@ def run(cfg: Config, grid, resume: bool = False, overwrite: bool = False, progre
             plan = {"structural": _json_grid(grid), "config": cfg.to_dict(),
                     "runs": [{"setting": _jsonable(p), "folder": n} for (p, _), n in zip(settings, names)]}
             runner.atomic_write(os.path.join(cfg.out, PLAN), json.dumps(plan, indent=2))
-        sharding.barrier("nfsac-structural-planned")
+        sharding.barrier("structural-planned")
     stream = stream or sys.stdout
     results, entries = [], []
     for i, ((point, scfg), name, (what, fresh_over)) in enumerate(zip(settings, names, todo)):

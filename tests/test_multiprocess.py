@@ -61,6 +61,12 @@ def _two(args):
     return out
 
 
+def _errors(results):
+    """The stderr of each process without stack frames and gloo chatter (for a failure's message)."""
+    keep = lambda line: line.strip() and not line.lstrip().startswith(("@", "[Gloo]"))  # noqa: E731
+    return ["\n".join([x for x in err.splitlines() if keep(x)][:40]) for _, _, err in results]
+
+
 def _rows(path):
     with open(os.path.join(path, "metrics.csv")) as f:
         return [{k: v for k, v in r.items() if k != "wall_s"} for r in csv.DictReader(f)]
@@ -88,10 +94,10 @@ def test_two_processes_equal_one_and_resume(tmp_path):
     one, two = tmp_path / "one", tmp_path / "two"
     _one(["--steps", "200", "--out", str(one)])
     first = _two(["--steps", "100", "--out", str(two)])
-    assert [rc for rc, _, _ in first] == [0, 0], [e[-3000:] for _, _, e in first]
+    assert [rc for rc, _, _ in first] == [0, 0], _errors(first)
     assert len(_rows(two)) == 4  # one segment: a row per seed
     second = _two(["--steps", "200", "--out", str(two), "--resume"])
-    assert [rc for rc, _, _ in second] == [0, 0], [e[-3000:] for _, _, e in second]
+    assert [rc for rc, _, _ in second] == [0, 0], _errors(second)
     assert "done: best eval return" in second[0][1] and "done" not in second[1][1]  # process 0 reports
     a, b = _rows(two), _rows(one)
     assert len(a) == len(b) == 8
