@@ -183,6 +183,12 @@ def _cmd_train(args) -> int:
 
             overrides["sweep"], grid = split(parse(args.sweep))
         cfg = resolve(args.preset, **overrides)
+        from envs.host import is_host
+
+        if is_host(cfg.env) and (grid or args.coordinator is not None):  # one program, one process, one device
+            raise ConfigError("sweep" if grid else "coordinator",
+                              "host tasks (gym:, pybullet:) train one setting in one process; allowed: no sweep, "
+                              "no --coordinator")
         if grid:
             from nfsac_jax import structural
 
@@ -198,7 +204,6 @@ def _cmd_train(args) -> int:
     except ConfigError as err:
         return _bad(str(err))
     from nfsac_jax.runner import NonFiniteError, run
-    from envs.host import is_host
 
     if is_host(cfg.env):  # gym:/pybullet: tasks, stepped on the host (nfsac_jax/host_runner.py)
         from nfsac_jax.host_runner import run

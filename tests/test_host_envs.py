@@ -69,6 +69,11 @@ def test_bad_task_names_exit_2():
     # the host runner has no setting axis and runs on one device: refused before anything is built
     proc = _cli("train", "--preset", "gym_hopper-sac-paper", "--sweep", "lr=1e-3,3e-4", "--out", "/nonexistent/x")
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "sweep" in proc.stderr
+    proc = _cli("train", "--preset", "gym_hopper-sac-paper", "--sweep", "flows=1,2", "--out", "/nonexistent/x")
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "sweep" in proc.stderr
+    proc = _cli("train", "--preset", "gym_hopper-sac-paper", "--coordinator", "localhost:1234", "--num-processes", "2",
+                "--process-id", "0")
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "coordinator" in proc.stderr
     with pytest.raises(ConfigError, match="devices.*allowed: 1"):
         validate(resolve(None, **dict(TINY, devices=2)))
 
