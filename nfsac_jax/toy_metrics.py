@@ -20,6 +20,8 @@ Reads trained parameters only; never trains. All seeds roll out in one vmapped, 
 """
 from __future__ import annotations
 
+import weakref
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -87,14 +89,35 @@ def _n_seeds(params) -> int:
     return int(jax.tree_util.tree_leaves(params)[0].shape[0])
 
 
-def sample_episodes(program, params, n: int = EPISODES, key: int = 0, deterministic: bool = False):
+_JITS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+
+def _jitted(program, name: str, make):
+    """The compiled function `name` of `program`, built once by make() (a program measured several
+    times, e.g. each setting of a sweep or a test's comparisons, compiles its rollouts once)."""
+    own = _JITS.setdefault(program, {})
+    if name not in own:
+        own[name] = make()
+    return own[name]
+
+
+def _seed_keys(params, key: int, seed_ids=None):
+    """One key per agent: fold_in(PRNGKey(key), seed id); seed_ids default to 0..S-1. In a sweep the
+    agent a = setting * seeds + seed gets its seed's id, i.e. the key of the plain run's seed."""
+    ids = jnp.arange(_n_seeds(params)) if seed_ids is None else jnp.asarray(seed_ids)
+    if ids.shape != (_n_seeds(params),):
+        raise ValueError(f"seed_ids: expected one id per agent ({_n_seeds(params)}), got shape {list(ids.shape)}")
+    return jax.vmap(lambda s: jax.random.fold_in(jax.random.PRNGKey(key), s))(ids)
+
+
+def sample_episodes(program, params, n: int = EPISODES, key: int = 0, deterministic: bool = False, seed_ids=None):
     """n episodes of every seed: positions [S, n, T+1, 2] and alive [S, n, T+1] (numpy)."""
     task = program.eval_env.unwrapped
     if getattr(task, "normalize_obs", False):
         raise ValueError("toy metrics: positions are read from observations; this run used normalize_obs=True")
-    seeds = _n_seeds(params)
-    keys = jax.vmap(lambda s: jax.random.fold_in(jax.random.PRNGKey(key), s))(jnp.arange(seeds))
-    roll = jax.jit(jax.vmap(lambda p, k: program.rollout(p, k, n, deterministic)))
+    keys = _seed_keys(params, key, seed_ids)
+    roll = _jitted(program, f"rollout-{n}-{bool(deterministic)}",
+                   lambda: jax.jit(jax.vmap(lambda p, k: program.rollout(p, k, n, deterministic))))
     obs, alive, _ = jax.device_get(roll(params, keys))
     return np.asarray(obs)[..., :2], np.asarray(alive, bool)
 
@@ -104,12 +127,11 @@ def cut(positions, alive) -> list:
     return [np.asarray(p[: int(a.sum())]) for p, a in zip(positions, alive)]
 
 
-def probe_states(program, params, task_name: str, key: int = 0) -> np.ndarray:
+def probe_states(program, params, task_name: str, key: int = 0, seed_ids=None) -> np.ndarray:
     """Observations [S, 1 + len(WAY_STEPS), obs] per seed: the start, then the deterministic episode's
     state after each of WAY_STEPS[task] steps (its last alive state if it ended before)."""
-    seeds = _n_seeds(params)
-    keys = jax.vmap(lambda s: jax.random.fold_in(jax.random.PRNGKey(key), s))(jnp.arange(seeds))
-    roll = jax.jit(jax.vmap(lambda p, k: program.rollout(p, k, 1, True)))
+    keys = _seed_keys(params, key, seed_ids)
+    roll = _jitted(program, "rollout-1-True", lambda: jax.jit(jax.vmap(lambda p, k: program.rollout(p, k, 1, True))))
     obs, alive, _ = jax.device_get(roll(params, keys))
     obs, alive = np.asarray(obs)[:, 0], np.asarray(alive, bool)[:, 0]  # [S, T+1, o], [S, T+1]
     steps = (0,) + tuple(WAY_STEPS.get(task_name, (1, 2, 3)))
@@ -118,16 +140,16 @@ def probe_states(program, params, task_name: str, key: int = 0) -> np.ndarray:
     return np.take_along_axis(obs, idx[..., None], axis=1)
 
 
-def action_samples(program, params, states, n: int = MODE_SAMPLES, key: int = 0) -> np.ndarray:
+def action_samples(program, params, states, n: int = MODE_SAMPLES, key: int = 0, seed_ids=None) -> np.ndarray:
     """n actions before tanh per seed and state: states [S, M, o] -> [S, M, n, A] (numpy)."""
     policy = program.policy
-    seeds = _n_seeds(params)
-    keys = jax.vmap(lambda s: jax.random.fold_in(jax.random.PRNGKey(key), s))(jnp.arange(seeds))
+    keys = _seed_keys(params, key, seed_ids)
 
     def one_seed(p, obs, k):
         return policy.sample_n(p, obs, k, n, squash=False)[0]
 
-    return np.asarray(jax.device_get(jax.jit(jax.vmap(one_seed))(params, jnp.asarray(states, jnp.float32), keys)))
+    sample = _jitted(program, f"actions-{n}", lambda: jax.jit(jax.vmap(one_seed)))
+    return np.asarray(jax.device_get(sample(params, jnp.asarray(states, jnp.float32), keys)))
 
 
 def best_k(samples, key: int = 0) -> np.ndarray:
@@ -137,15 +159,18 @@ def best_k(samples, key: int = 0) -> np.ndarray:
 
 
 def seed_report(program, params, task_name: str, episodes: int = EPISODES, key: int = 0,
-                modes: bool = True, arrays: bool = False) -> dict:
+                modes: bool = True, arrays: bool = False, seed_ids=None, group: int | None = None) -> dict:
     """Every per-seed measure of a trained run (params with a leading seed axis), as plain lists.
 
     four_goals: goal_counts [S][4], goals_reached_per_seed [S]; pitfall: {outcome}_share_per_seed [S];
     both (modes=True): probe_positions [S][M][2], best_k_per_seed [S][M] (column 0: the start state).
     arrays=True adds the numpy arrays behind them, for figures: positions [S, n, T+1, 2], alive
     [S, n, T+1] and (modes) action_samples [S, M, MODE_SAMPLES, A].
+    seed_ids (default 0..S-1) pick each agent's keys and `group` (default S) the agents per gap
+    statistic call, whose reference keys depend on the call's size: `sweep_reports` uses both so a
+    sweep setting's measures are those of the plain run.
     """
-    positions, alive = sample_episodes(program, params, episodes, key)
+    positions, alive = sample_episodes(program, params, episodes, key, seed_ids=seed_ids)
     task = program.eval_env.unwrapped
     out: dict = {"episodes_per_seed": int(episodes)}
     if arrays:
@@ -161,12 +186,35 @@ def seed_report(program, params, task_name: str, episodes: int = EPISODES, key: 
     else:
         raise ValueError(f"task: toy metrics exist for four_goals and pitfall, got {task_name!r}")
     if modes:
-        states = probe_states(program, params, task_name, key)
+        states = probe_states(program, params, task_name, key, seed_ids=seed_ids)
         out["probe_positions"] = np.asarray(states)[..., :2].round(4).tolist()
-        samples = action_samples(program, params, states, key=key)
-        out["best_k_per_seed"] = best_k(samples, key).tolist()
+        samples = action_samples(program, params, states, key=key, seed_ids=seed_ids)
+        size = len(samples) if group is None else int(group)
+        if size < 1 or len(samples) % size:
+            raise ValueError(f"group: must divide the {len(samples)} agents, got {group!r}")
+        out["best_k_per_seed"] = np.concatenate(
+            [best_k(samples[i:i + size], key) for i in range(0, len(samples), size)]).tolist()
         if arrays:
             out["action_samples"] = samples
+    return out
+
+
+def sweep_reports(program, params, task_name: str, seeds: int, episodes: int = EPISODES, key: int = 0,
+                  modes: bool = True) -> list:
+    """`seed_report` of every setting of a sweep run (params with a leading agent axis, agent
+    a = setting * seeds + seed): one dict per setting, in agent order, each what `seed_report` gives
+    for that setting's `seeds` agents alone (the same keys per seed), from one rollout of all agents."""
+    agents = _n_seeds(params)
+    if seeds < 1 or agents % seeds:
+        raise ValueError(f"seeds: must divide the {agents} agents, got {seeds!r}")
+    ids = np.arange(agents) % seeds
+    rep = seed_report(program, params, task_name, episodes, key, modes, seed_ids=ids, group=seeds)
+    out = []
+    for i in range(agents // seeds):
+        part = {}
+        for name, value in rep.items():
+            part[name] = value[i * seeds:(i + 1) * seeds] if isinstance(value, list) else value
+        out.append(part)
     return out
 
 

@@ -78,3 +78,47 @@ def test_best_k_separates_one_blob_from_four():
     four = centres[rng.integers(0, 4, 1000)] + rng.normal(0, 0.3, (1000, 2))
     k = tm.best_k(np.stack([one, four]))
     assert k[0] == 1 and k[1] == 4
+
+
+def test_sweep_reports_give_each_setting_the_plain_runs_measures(monkeypatch):
+    """A sweep's agent a = setting * seeds + seed is measured with its seed's keys, and the gap
+    statistic (whose reference keys depend on how many states one call gets) is called once per
+    setting: each setting's report is seed_report of its seeds alone. No training: four distinct
+    untrained policies stand for 2 settings x 2 seeds; best_k is replaced by a cheap stand-in that
+    depends on the samples, the call's size and its key, as the real one does."""
+    import jax
+
+    from nfsac_jax.config import resolve
+    from nfsac_jax.trainer import Program
+
+    calls = []
+
+    def fake_best_k(samples, key=0):
+        samples = np.asarray(samples)
+        calls.append(len(samples))
+        return (np.floor(np.abs(samples).mean(axis=(-2, -1)) * 1e3) % 7 + 10 * len(samples) + key).astype(int)
+
+    monkeypatch.setattr(tm, "best_k", fake_best_k)
+    cfg = resolve("four_goals-sacnf", seeds=2, sweep={"alpha": [0.2, 0.5]})
+    program = Program(cfg)
+    keys = jax.random.split(jax.random.PRNGKey(3), 4)
+    params = jax.vmap(lambda k: program.policy.init(k, program.obs_size))(keys)
+    reps = tm.sweep_reports(program, params, "four_goals", seeds=2, episodes=20)
+    assert len(reps) == 2 and calls == [2, 2]
+    for i, rep in enumerate(reps):
+        alone = tm.seed_report(program, jax.tree_util.tree_map(lambda x: x[2 * i:2 * i + 2], params), "four_goals",
+                               episodes=20)
+        assert rep["goal_counts"] == alone["goal_counts"]
+        assert rep["goals_reached_per_seed"] == alone["goals_reached_per_seed"]
+        assert rep["best_k_per_seed"] == alone["best_k_per_seed"]
+        np.testing.assert_allclose(rep["probe_positions"], alone["probe_positions"], atol=1e-4)
+    # the sampled episodes and actions behind them: setting 1's are those of its seeds alone; by
+    # agent index (the keys of seeds 2, 3) they would be others
+    ids = np.arange(4) % 2
+    pos, _ = tm.sample_episodes(program, params, 20, seed_ids=ids)
+    pos1, _ = tm.sample_episodes(program, jax.tree_util.tree_map(lambda x: x[2:], params), 20)
+    by_index, _ = tm.sample_episodes(program, params, 20)
+    np.testing.assert_allclose(pos[2:], pos1, atol=1e-5)
+    assert np.abs(by_index[2:] - pos1).max() > 1e-3
+    with pytest.raises(ValueError, match="seeds"):
+        tm.sweep_reports(program, params, "four_goals", seeds=3)
