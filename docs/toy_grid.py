@@ -4,14 +4,19 @@
                             [--runs runs/toy_grid] [--deadline-s 0] [--only NAME,...]
 
 For each task: SAC-NF over alpha x flow kind x number of flows, and Gaussian SAC over the same
-alphas and with --autotune, each setting one training program of 5 vmapped seeds at the paper's toy
-settings (the task's presets, experiments/toy.py, with only the grid's fields changed). After
-training, the per-seed measures of nfsac_jax.toy_metrics: goals reached per seed and the gap
-statistic's best k at the start state and on the way (four_goals), goal / pit / strip shares per
-seed (pitfall). One CSV row per setting, appended (and flushed) as soon as it finishes, to
-CSV_DIR/TASK.csv; settings already in the CSV are skipped, so a rerun resumes the grid.
-`--jobs N` trains N settings at once in N processes (each pinned to one XLA CPU thread);
-`--deadline-s S` submits no new setting after S seconds (those running finish).
+alphas and with --autotune, 5 seeds each, at the paper's toy settings (the task's presets,
+experiments/toy.py, with only the grid's fields changed). Alpha is a sweep (nfsac_jax/sweep.py):
+each (task, policy kind, flow count) is ONE training program of the alphas x 5 seeds vmapped (20
+agents), Gaussian SAC one program over the alphas, SAC --autotune a program of its own (11 programs
+per task). After training, the per-seed measures of nfsac_jax.toy_metrics, per (alpha setting,
+seed), from the program's run folder (`toy_metrics.sweep_reports`: each setting's seeds get the keys
+of the plain run, so a row is what the plain run with that alpha measures): goals reached per seed
+and the gap statistic's best k at the start state and on the way (four_goals), goal / pit / strip
+shares per seed (pitfall). One CSV row per setting, appended (and flushed) as soon as its program
+finishes, to CSV_DIR/TASK.csv; settings already in the CSV are skipped (a program sweeps only its
+missing alphas; one with none missing does not run), so a rerun resumes the grid.
+`--jobs N` trains N programs at once in N processes (each pinned to one XLA CPU thread);
+`--deadline-s S` submits no new program after S seconds (those running finish).
 `--report` prints the CSVs as the Markdown tables of docs/TOY.md and trains nothing.
 """
 from __future__ import annotations
@@ -30,23 +35,52 @@ KINDS = ("radial", "planar", "iaf")
 FLOW_COUNTS = (4, 2, 8)  # the paper's 4 first, so a cut-short grid has it
 TASKS = ("four_goals", "pitfall")
 
-FIELDS = ("task", "setting", "policy", "flows", "alpha", "autotune", "seeds", "steps",
+FIELDS = ("task", "setting", "program", "agents", "policy", "flows", "alpha", "autotune", "seeds", "steps",
           "goals_reached_per_seed", "goals_reached_mean", "seeds_with_3_goals",
           "best_k_start_per_seed", "seeds_multimodal_start", "best_k_way_per_seed",
           "goal_share_per_seed", "pit_share_per_seed", "strip_share_per_seed", "elsewhere_share_per_seed",
           "max_eval_return_mean", "train_wall_s", "measure_wall_s", "machine")
 
 
-def settings(task: str) -> list[dict]:
-    """Every setting of one task, SAC first, then SAC-NF by flow count (4, 2, 8), kind, alpha."""
-    out = [dict(name=f"{task}-sac-a{a:g}", preset=f"{task}-sac", alpha=a, autotune=False) for a in ALPHAS]
-    out.append(dict(name=f"{task}-sac-autotune", preset=f"{task}-sac", alpha=1.0, autotune=True))
+def programs(task: str) -> list[dict]:
+    """The training programs of one task, SAC first, then SAC-NF by flow count (4, 2, 8), kind; each
+    with its settings (one per alpha, or the autotune one) in the order of the sweep."""
+    def sweep_of(name, preset, **fields):
+        return dict(name=name, preset=preset, fields=fields, alphas=ALPHAS,
+                    settings=[f"{name}-a{a:g}" for a in ALPHAS])
+
+    out = [sweep_of(f"{task}-sac", f"{task}-sac"),
+           dict(name=f"{task}-sac-autotune", preset=f"{task}-sac", fields=dict(alpha=1.0, autotune=True),
+                alphas=None, settings=[f"{task}-sac-autotune"])]
     for n in FLOW_COUNTS:
         for kind in KINDS:
-            for a in ALPHAS:
-                out.append(dict(name=f"{task}-{kind}{n}-a{a:g}", preset=f"{task}-sacnf", policy=kind, flows=n,
-                                alpha=a, autotune=False))
+            out.append(sweep_of(f"{task}-{kind}{n}", f"{task}-sacnf", policy=kind, flows=n))
     return out
+
+
+def settings(task: str) -> list[str]:
+    """Every setting name of one task, in grid order (that of `programs`)."""
+    return [name for p in programs(task) for name in p["settings"]]
+
+
+def todo_programs(tasks, done: dict, only=None) -> list:
+    """(task, program, alphas to sweep or None) still to run, the paper's 4 flows (and SAC) of every
+    task first, then 2 flows, then 8: a cut-short grid has the paper's family on both tasks.
+    done: {task: finished setting names}; only: setting names to restrict to (None: all)."""
+    def tier(p):
+        flows = p["fields"].get("flows")
+        return 0 if flows in (None, 4) else FLOW_COUNTS.index(flows)
+
+    out = []
+    for task in tasks:
+        for p in programs(task):
+            wanted = [s for s in p["settings"] if s not in done.get(task, set()) and (only is None or s in only)]
+            if not wanted:
+                continue
+            alphas = None if p["alphas"] is None else tuple(a for a, s in zip(p["alphas"], p["settings"]) if s in wanted)
+            out.append((tier(p), task, p, alphas))
+    out.sort(key=lambda t: t[0])  # stable: within a tier, task order, then program order
+    return [t[1:] for t in out]
 
 
 def _joined(values, fmt="{}") -> str:
@@ -59,36 +93,54 @@ def machine() -> str:
     return f"{platform.node()} {os.cpu_count()} cpus, jax {jax.__version__} {jax.default_backend()}"
 
 
-def run_setting(task: str, setting: dict, runs_dir: str) -> dict:
-    """Train one setting (one program, 5 vmapped seeds) and measure it; returns its CSV row."""
+def run_program(task: str, prog: dict, alphas, runs_dir: str) -> list:
+    """Train one program (the alphas given x 5 vmapped seeds; alphas None: a plain run) and measure
+    every (alpha setting, seed) from its run folder; returns its CSV rows, one per setting."""
     from nfsac_jax import toy_metrics
     from nfsac_jax.config import resolve
-    from nfsac_jax.runner import run
+    from nfsac_jax.runner import load_all, run
 
-    overrides = {k: v for k, v in setting.items() if k in ("policy", "flows", "alpha", "autotune")}
-    out = os.path.join(runs_dir, task, setting["name"])
-    cfg = resolve(setting["preset"], out=out, **overrides)
+    out = os.path.join(runs_dir, task, prog["name"])
+    overrides = dict(prog["fields"])
+    if alphas is not None:
+        overrides["sweep"] = {"alpha": list(alphas)}
+    cfg = resolve(prog["preset"], out=out, **overrides)
     t0 = time.perf_counter()
     result = run(cfg, overwrite=True, progress=False)
     t1 = time.perf_counter()
-    rep = toy_metrics.seed_report(result.program, result.state.params["policy"], task)
-    t2 = time.perf_counter()
-    ks = rep["best_k_per_seed"]
-    row = dict(task=task, setting=setting["name"], policy=cfg.policy, flows=cfg.flows, alpha=cfg.alpha,
-               autotune=cfg.autotune, seeds=cfg.seeds, steps=cfg.steps,
-               best_k_start_per_seed=_joined(k[0] for k in ks),
-               seeds_multimodal_start=sum(k[0] >= 2 for k in ks),
-               best_k_way_per_seed=_joined("/".join(str(v) for v in k[1:]) for k in ks),
-               max_eval_return_mean=round(result.summary["max_eval_return_mean"], 3),
-               train_wall_s=round(t1 - t0, 1), measure_wall_s=round(t2 - t1, 1), machine=machine())
-    if task == "four_goals":
-        goals = rep["goals_reached_per_seed"]
-        row.update(goals_reached_per_seed=_joined(goals), goals_reached_mean=sum(goals) / len(goals),
-                   seeds_with_3_goals=sum(g >= 3 for g in goals))
+    program, params = load_all(out)  # the saved policies: what the run folder holds
+    if alphas is None:
+        reps, summaries = [toy_metrics.seed_report(program, params, task)], [result.summary]
+        names = prog["settings"]
     else:
-        for o in toy_metrics.PITFALL_OUTCOMES:
-            row[f"{o}_share_per_seed"] = _joined(rep[f"{o}_share_per_seed"], "{:.2f}")
-    return row
+        reps = toy_metrics.sweep_reports(program, params, task, cfg.seeds)
+        summaries = result.summary["settings"]
+        names = [f"{prog['name']}-a{a:g}" for a in alphas]
+        got = [float(s["hparams"]["alpha"]) for s in summaries]
+        if got != [float(a) for a in alphas]:  # the run folder's settings must be the grid's, in order
+            raise RuntimeError(f"{prog['name']}: summary settings {got} are not the sweep {list(alphas)}")
+    t2 = time.perf_counter()
+    agents = cfg.seeds * len(names)
+    rows = []
+    for name, rep, summ in zip(names, reps, summaries):
+        alpha = float(summ["hparams"]["alpha"]) if alphas is not None else cfg.alpha
+        ks = rep["best_k_per_seed"]
+        row = dict(task=task, setting=name, program=prog["name"], agents=agents, policy=cfg.policy,
+                   flows=cfg.flows, alpha=alpha, autotune=cfg.autotune, seeds=cfg.seeds, steps=cfg.steps,
+                   best_k_start_per_seed=_joined(k[0] for k in ks),
+                   seeds_multimodal_start=sum(k[0] >= 2 for k in ks),
+                   best_k_way_per_seed=_joined("/".join(str(v) for v in k[1:]) for k in ks),
+                   max_eval_return_mean=round(summ["max_eval_return_mean"], 3),
+                   train_wall_s=round(t1 - t0, 1), measure_wall_s=round(t2 - t1, 1), machine=machine())
+        if task == "four_goals":
+            goals = rep["goals_reached_per_seed"]
+            row.update(goals_reached_per_seed=_joined(goals), goals_reached_mean=sum(goals) / len(goals),
+                       seeds_with_3_goals=sum(g >= 3 for g in goals))
+        else:
+            for o in toy_metrics.PITFALL_OUTCOMES:
+                row[f"{o}_share_per_seed"] = _joined(rep[f"{o}_share_per_seed"], "{:.2f}")
+        rows.append(row)
+    return rows
 
 
 def done_settings(path: str) -> set:
@@ -100,6 +152,19 @@ def done_settings(path: str) -> set:
 
 def append_row(path: str, row: dict) -> None:
     new = not os.path.exists(path) or os.path.getsize(path) == 0
+    if not new:
+        with open(path, newline="") as f:
+            reader = csv.DictReader(f)
+            old = list(reader)
+            header = tuple(reader.fieldnames or ())
+        if header != FIELDS:  # a CSV of an older FIELDS: rewrite it with the current columns (blank where new)
+            tmp = path + ".tmp"
+            with open(tmp, "w", newline="") as f:
+                writer = csv.DictWriter(f, fieldnames=FIELDS)
+                writer.writeheader()
+                for r in old:
+                    writer.writerow({k: r.get(k, "") for k in FIELDS})
+            os.replace(tmp, path)
     with open(path, "a", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=FIELDS)
         if new:
@@ -121,7 +186,7 @@ def report(csv_dir: str) -> str:
             continue
         with open(path) as f:
             rows = {r["setting"]: r for r in csv.DictReader(f) if r.get("machine")}
-        order = [s["name"] for s in settings(task)]
+        order = settings(task)
         ran = [rows[n] for n in order if n in rows]
         missing = [n for n in order if n not in rows]
         lines += [f"### {task}: {len(ran)} of {len(order)} settings", ""]
@@ -179,13 +244,10 @@ def main(argv=None) -> int:
         return _bad(f"jobs: must be an integer >= 1, got {args.jobs}")
     os.makedirs(args.csv_dir, exist_ok=True)
     only = set(args.only.split(",")) if args.only else None
-    todo = []
-    for task in tasks:
-        path = os.path.join(args.csv_dir, f"{task}.csv")
-        finished = done_settings(path)
-        todo += [(task, s, path) for s in settings(task)
-                 if s["name"] not in finished and (only is None or s["name"] in only)]
-    print(f"toy_grid: {len(todo)} settings to run, {args.jobs} at once", flush=True)
+    done = {t: done_settings(os.path.join(args.csv_dir, f"{t}.csv")) for t in tasks}
+    todo = todo_programs(tasks, done, only)
+    n_settings = sum(len(p["settings"]) if alphas is None else len(alphas) for _, p, alphas in todo)
+    print(f"toy_grid: {len(todo)} programs ({n_settings} settings) to run, {args.jobs} at once", flush=True)
     # one XLA CPU thread per process: N small programs side by side use N cores better than one
     # program spread thin (the toy networks are far too small for intra-op parallelism)
     os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1")
@@ -195,23 +257,26 @@ def main(argv=None) -> int:
         pending, queue = {}, list(todo)
         while queue or pending:
             while queue and len(pending) < args.jobs and not (args.deadline_s and time.perf_counter() - t0 > args.deadline_s):
-                task, s, path = queue.pop(0)
-                pending[pool.submit(run_setting, task, s, args.runs)] = (s["name"], path)
+                task, prog, alphas = queue.pop(0)
+                what = prog["name"] + ("" if alphas is None else f" (alpha {', '.join(f'{a:g}' for a in alphas)})")
+                print(f"toy_grid: {what} started at {time.perf_counter() - t0:.0f}s", flush=True)
+                pending[pool.submit(run_program, task, prog, alphas, args.runs)] = (what, task)
             if not pending:
                 break
             finished, _ = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
             for fut in finished:
-                name, path = pending.pop(fut)
+                what, task = pending.pop(fut)
                 try:
-                    row = fut.result()
-                except Exception as err:  # one failed setting must not lose the others
-                    print(f"toy_grid: {name} failed: {type(err).__name__}: {err}", flush=True)
+                    rows = fut.result()
+                except Exception as err:  # one failed program must not lose the others
+                    print(f"toy_grid: {what} failed: {type(err).__name__}: {err}", flush=True)
                     continue
-                append_row(path, row)
-                print(f"toy_grid: {name} done ({row['train_wall_s']}s train, {row['measure_wall_s']}s measure) "
-                      f"at {time.perf_counter() - t0:.0f}s", flush=True)
+                for row in rows:
+                    append_row(os.path.join(args.csv_dir, f"{task}.csv"), row)
+                print(f"toy_grid: {what} done ({rows[0]['train_wall_s']}s train, {rows[0]['measure_wall_s']}s "
+                      f"measure) at {time.perf_counter() - t0:.0f}s", flush=True)
     left = len(queue)
-    print(f"toy_grid: finished in {time.perf_counter() - t0:.0f}s; {left} settings not started", flush=True)
+    print(f"toy_grid: finished in {time.perf_counter() - t0:.0f}s; {left} programs not started", flush=True)
     return 0
 
 
