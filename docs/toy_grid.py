@@ -192,14 +192,17 @@ def report(csv_dir: str) -> str:
         lines += [f"### {task}: {len(ran)} of {len(order)} settings", ""]
         if task == "four_goals":
             head = ["setting", "goals reached per seed", "mean", "best k at the start per seed",
-                    "best k on the way (steps 1/2/3) per seed", "train s"]
+                    "best k on the way (steps 1/2/3) per seed", "max eval return", "program: agents, train s"]
             cells = [[r["setting"], r["goals_reached_per_seed"], f"{float(r['goals_reached_mean']):.1f}",
-                      r["best_k_start_per_seed"], r["best_k_way_per_seed"], r["train_wall_s"]] for r in ran]
+                      r["best_k_start_per_seed"], r["best_k_way_per_seed"], r["max_eval_return_mean"],
+                      _program_cell(r)] for r in ran]
         else:
             head = ["setting", "goal share per seed", "pit share per seed", "strip share per seed",
-                    "best k at the start per seed", "train s"]
+                    "best k at the start per seed", "best k on the way (steps 3/9/17) per seed", "max eval return",
+                    "program: agents, train s"]
             cells = [[r["setting"], r["goal_share_per_seed"], r["pit_share_per_seed"], r["strip_share_per_seed"],
-                      r["best_k_start_per_seed"], r["train_wall_s"]] for r in ran]
+                      r["best_k_start_per_seed"], r["best_k_way_per_seed"], r["max_eval_return_mean"],
+                      _program_cell(r)] for r in ran]
         lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         lines += ["| " + " | ".join(c) + " |" for c in cells]
         met = [r["setting"] for r in ran if r["policy"] != "gaussian" and meets_criterion(task, r)]
@@ -209,6 +212,12 @@ def report(csv_dir: str) -> str:
         machines = sorted({r["machine"] for r in ran})
         lines += [f"Machines: {'; '.join(machines)}.", ""]
     return "\n".join(lines)
+
+
+def _program_cell(row: dict) -> str:
+    """'20, 1800.0' (agents in the setting's training program, its training wall time); rows of
+    the grid's first version (one program per setting, no program column) had 5 agents."""
+    return f"{row.get('agents') or row['seeds']}, {row['train_wall_s']}"
 
 
 def meets_criterion(task: str, row: dict) -> bool:
