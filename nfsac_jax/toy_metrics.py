@@ -20,8 +20,6 @@ Reads trained parameters only; never trains. All seeds roll out in one vmapped, 
 """
 from __future__ import annotations
 
-import weakref
-
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -89,13 +87,10 @@ def _n_seeds(params) -> int:
     return int(jax.tree_util.tree_leaves(params)[0].shape[0])
 
 
-_JITS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
-
-
 def _jitted(program, name: str, make):
-    """The compiled function `name` of `program`, built once by make() (a program measured several
-    times, e.g. each setting of a sweep or a test's comparisons, compiles its rollouts once)."""
-    own = _JITS.setdefault(program, {})
+    """The compiled function `name` of `program`, built once by make() and kept on the program (a
+    program measured several times, e.g. a test's comparisons, compiles its rollouts once)."""
+    own = program.__dict__.setdefault("_toy_metrics_jits", {})
     if name not in own:
         own[name] = make()
     return own[name]
