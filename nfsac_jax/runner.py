@@ -403,7 +403,12 @@ def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bo
     summary["policy_params"] = count_params(jax.tree_util.tree_map(lambda x: x[0], policy))
     # toy tasks: the per-seed measures of the sampled policy (goals reached per seed, pitfall
     # outcome shares), so a sweep can be ranked by them (nfsac table toy)
-    summary.update(toy_metrics.summary_fields(program, policy, cfg.env))
+    if swept:  # per setting, each measured with its seeds' plain-run keys
+        for point, fields in zip(summary["settings"], toy_metrics.summary_fields(program, policy, cfg.env,
+                                                                                 seeds=cfg.seeds)):
+            point.update(fields)
+    else:
+        summary.update(toy_metrics.summary_fields(program, policy, cfg.env))
     if out is not None:
         if primary:
             atomic_write(os.path.join(out, "summary.json"), json.dumps(summary, indent=2))

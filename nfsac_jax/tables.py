@@ -145,23 +145,28 @@ def build_toy(roots) -> tuple[str, str, list[dict]]:
     reached per seed (four_goals, mean over seeds) or by the mean goal share (pitfall). A run whose
     summary.json predates these measures shows '-' and ranks last."""
     records = []
-    for folder, cfg, s in _toy_runs(roots):
+    for folder, cfg, summary in _toy_runs(roots):
         agent = "SAC" if cfg["policy"] == "gaussian" else f"SAC-NF ({cfg['flows']} {cfg['policy']})"
-        rec = {"task": cfg["env"], "run": folder, "agent": agent, "alpha": cfg["alpha"],
-               "autotune": cfg.get("autotune", False), "seeds": cfg["seeds"], "steps": s.get("env_steps"),
-               "max_eval_return_mean": s.get("max_eval_return_mean")}
-        if cfg["env"] == "four_goals":
-            goals = s.get("goals_reached_per_seed")
-            rec["goals_reached_per_seed"] = _per_seed(goals)
-            rec["goals_reached_mean"] = float(sum(goals) / len(goals)) if goals else None
-            rec["rank_by"] = rec["goals_reached_mean"]
-        else:
-            for o in ("goal", "pit", "strip"):
-                shares = s.get(f"{o}_share_per_seed")
-                rec[f"{o}_share_per_seed"] = _per_seed(shares, "{:.2f}")
-                rec[f"{o}_share_mean"] = float(sum(shares) / len(shares)) if shares else None
-            rec["rank_by"] = rec["goal_share_mean"]
-        records.append(rec)
+        # a sweep run: one row per setting, with its swept values (its measures are per setting)
+        for s in summary.get("settings") or [summary]:
+            hp = s.get("hparams", {})
+            label = ", ".join(f"{k}={v:g}" for k, v in hp.items())
+            rec = {"task": cfg["env"], "run": f"{folder} [{label}]" if hp else folder, "agent": agent,
+                   "alpha": hp.get("alpha", cfg["alpha"]), "autotune": cfg.get("autotune", False),
+                   "seeds": cfg["seeds"], "steps": summary.get("env_steps"),
+                   "max_eval_return_mean": s.get("max_eval_return_mean")}
+            if cfg["env"] == "four_goals":
+                goals = s.get("goals_reached_per_seed")
+                rec["goals_reached_per_seed"] = _per_seed(goals)
+                rec["goals_reached_mean"] = float(sum(goals) / len(goals)) if goals else None
+                rec["rank_by"] = rec["goals_reached_mean"]
+            else:
+                for o in ("goal", "pit", "strip"):
+                    shares = s.get(f"{o}_share_per_seed")
+                    rec[f"{o}_share_per_seed"] = _per_seed(shares, "{:.2f}")
+                    rec[f"{o}_share_mean"] = float(sum(shares) / len(shares)) if shares else None
+                rec["rank_by"] = rec["goal_share_mean"]
+            records.append(rec)
     records.sort(key=lambda r: (r["task"], r["rank_by"] is None, -(r["rank_by"] or 0.0), r["run"]))
     lines = []
     for task in TOY_TASKS:

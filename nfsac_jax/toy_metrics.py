@@ -213,15 +213,19 @@ def sweep_reports(program, params, task_name: str, seeds: int, episodes: int = E
     return out
 
 
-def summary_fields(program, params, task_name: str, episodes: int = EPISODES, key: int = 0) -> dict:
+def summary_fields(program, params, task_name: str, episodes: int = EPISODES, key: int = 0,
+                   seeds: int | None = None):
     """The per-seed measures runner.py adds to summary.json of a toy run (no gap statistic: it would
-    add its compile to every run); {} for other tasks. four_goals adds goals_reached_mean too."""
+    add its compile to every run); {} for other tasks. four_goals adds goals_reached_mean too.
+    `seeds` given (a sweep run): a list, one dict per setting (`sweep_reports`), for its summary."""
     if task_name not in TASKS:
-        return {}
-    out = seed_report(program, params, task_name, episodes, key, modes=False)
+        return {} if seeds is None else []
+    parts = ([seed_report(program, params, task_name, episodes, key, modes=False)] if seeds is None
+             else sweep_reports(program, params, task_name, seeds, episodes, key, modes=False))
     if task_name == "four_goals":
-        out["goals_reached_mean"] = float(np.mean(out["goals_reached_per_seed"]))
-    return out
+        for out in parts:
+            out["goals_reached_mean"] = float(np.mean(out["goals_reached_per_seed"]))
+    return parts[0] if seeds is None else parts
 
 
 def run_report(run_dir: str, episodes: int = EPISODES, key: int = 0, modes: bool = True, loaded=None) -> dict:

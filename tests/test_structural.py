@@ -88,7 +88,9 @@ def test_tables_and_figures_read_the_top_folder(swept, tmp_path):
     labels = [label for label, *_ in curve_series(structural.expand([str(swept)]))]
     assert len(labels) == 4 and "(flows=1, alpha=0.02)" in labels[0] and "(flows=2, alpha=0.1)" in labels[3]
     _, _, records = build_toy([str(swept)])
-    assert sorted(r["run"] for r in records) == [str(swept / "flows=1"), str(swept / "flows=2")]
+    # one row per run and alpha setting of it
+    assert sorted(r["run"] for r in records) == sorted(f"{swept / f'flows={n}'} [alpha={a:g}]"
+                                                       for n in (1, 2) for a in (0.02, 0.1))
     out = tmp_path / "fig"
     assert main(["figure", "curves", str(swept), "--out", str(out)]) == 0
     assert (out / "curves.png").is_file()

@@ -98,6 +98,14 @@ def test_sweep_run_folder_resume_tables_curves(pure, tmp_path):
                                            err_msg=f"{seg} {a} {name}")
     summary = json.load(open(os.path.join(out, "summary.json")))
     assert "max_eval_return_mean" not in summary  # no mean over settings
+    # the toy measures per setting, one entry per seed (none at the top level)
+    assert "goals_reached_per_seed" not in summary
+    assert all(len(s["goals_reached_per_seed"]) == TINY["seeds"] for s in summary["settings"])
+    from nfsac_jax.tables import build_toy  # nfsac table toy: one row per setting
+
+    _, _, records = build_toy([out])
+    assert sorted(r["alpha"] for r in records) == sorted(ALPHAS)
+    assert all(len(r["goals_reached_per_seed"].split()) == TINY["seeds"] for r in records)
     assert [s["hparams"] for s in summary["settings"]] == [{"alpha": a} for a in ALPHAS]
     for i, s in enumerate(summary["settings"]):
         expect = swept["eval_return"][2 * i:2 * i + 2].max(axis=1)
