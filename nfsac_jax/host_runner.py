@@ -110,21 +110,9 @@ class HostProgram:
         env_steps = state.env_steps + cfg.num_envs
         ready = replay.size >= cfg.batch_size
 
-        def one_update(carry, k):  # as Program.iteration's update scan
-            params, target, opt_state, n_upd, nonfinite = carry
-            k_batch, k_loss = jax.random.split(k)
-            batch = replay_lib.sample(replay, k_batch, cfg.batch_size)
-            new = self.program.update(params, target, opt_state, n_upd, batch, k_loss)
-            pick = lambda a, b: jax.tree_util.tree_map(lambda x, y: jnp.where(ready, x, y), a, b)
-            params, target, opt_state = pick(new[:3], (params, target, opt_state))
-            m = new[3]
-            bad = jnp.stack([~jnp.isfinite(m[name]) for name in WATCHED]) & ready
-            nonfinite = jnp.where((nonfinite < 0) & bad, env_steps, nonfinite)
-            return (params, target, opt_state, n_upd + ready.astype(jnp.int32), nonfinite), m
-
-        carry = (state.params, state.target, state.opt_state, state.updates, state.nonfinite)
-        (params, target, opt_state, updates, nonfinite), m = jax.lax.scan(
-            one_update, carry, jax.random.split(k_upd, cfg.updates_per_iter))
+        (params, target, opt_state, updates, nonfinite), m = self.program.updates(  # the compiled path's
+            (state.params, state.target, state.opt_state, state.updates, state.nonfinite),
+            replay, ready, env_steps, k_upd)
         metrics = jnp.stack([jnp.mean(m[name]) for name in METRICS])
         sums = state.sums + jnp.where(ready, metrics, 0.0)
         action = self._act(params, env_steps, next_obs, k_act)

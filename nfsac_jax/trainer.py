@@ -303,6 +303,27 @@ class Program:
         return dict(grads, policy=dict(grads["policy"], phi=phi))
 
     # ------------------------------------------------------------ one iteration
+    def updates(self, carry, replay, ready, env_steps, key, hp: HParams | None = None):
+        """`updates_per_iter` gradient updates from `replay`, each kept only where `ready`; carry =
+        (params, target, opt_state, num_updates, nonfinite). Returns (carry, per-update metrics);
+        the first non-finite watched metric is recorded at `env_steps`. (The compiled iteration and
+        the host runner's step both call it.)"""
+        cfg = self.cfg
+
+        def one_update(carry, k):
+            params, target, opt_state, n_upd, nonfinite = carry
+            k_batch, k_loss = jax.random.split(k)
+            batch = replay_lib.sample(replay, k_batch, cfg.batch_size)
+            new = self.update(params, target, opt_state, n_upd, batch, k_loss, hp)
+            pick = lambda a, b: jax.tree_util.tree_map(lambda x, y: jnp.where(ready, x, y), a, b)
+            params, target, opt_state = pick(new[:3], (params, target, opt_state))
+            m = new[3]
+            bad = jnp.stack([~jnp.isfinite(m[name]) for name in WATCHED]) & ready
+            nonfinite = jnp.where((nonfinite < 0) & bad, env_steps, nonfinite)
+            return (params, target, opt_state, n_upd + ready.astype(jnp.int32), nonfinite), m
+
+        return jax.lax.scan(one_update, carry, jax.random.split(key, cfg.updates_per_iter))
+
     def iteration(self, state: TrainState, _=None, hp: HParams | None = None):
         cfg = self.cfg
         key, k_act, k_rand, k_upd = jax.random.split(state.key, 4)
@@ -333,21 +354,9 @@ class Program:
         # 3. updates_per_iter gradient updates (only once the buffer holds a batch)
         ready = replay.size >= cfg.batch_size
 
-        def one_update(carry, k):
-            params, target, opt_state, n_upd, nonfinite = carry
-            k_batch, k_loss = jax.random.split(k)
-            batch = replay_lib.sample(replay, k_batch, cfg.batch_size)
-            new = self.update(params, target, opt_state, n_upd, batch, k_loss, hp)
-            pick = lambda a, b: jax.tree_util.tree_map(lambda x, y: jnp.where(ready, x, y), a, b)
-            params, target, opt_state = pick(new[:3], (params, target, opt_state))
-            m = new[3]
-            bad = jnp.stack([~jnp.isfinite(m[name]) for name in WATCHED]) & ready
-            nonfinite = jnp.where((nonfinite < 0) & bad, env_steps, nonfinite)
-            return (params, target, opt_state, n_upd + ready.astype(jnp.int32), nonfinite), m
-
-        carry = (state.params, state.target, state.opt_state, state.updates, state.nonfinite)
-        (params, target, opt_state, updates, nonfinite), m = jax.lax.scan(
-            one_update, carry, jax.random.split(k_upd, cfg.updates_per_iter))
+        (params, target, opt_state, updates, nonfinite), m = self.updates(
+            (state.params, state.target, state.opt_state, state.updates, state.nonfinite),
+            replay, ready, env_steps, k_upd, hp)
         step_metrics = {name: jnp.mean(v) for name, v in m.items()}
         step_metrics.update(ready=ready.astype(jnp.float32), finished_sum=finished_sum,
                             finished_count=finished_count)
