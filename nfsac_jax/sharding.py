@@ -83,9 +83,12 @@ class Layout:
         """jit(shard_map(fn)): `fn` takes agent-batched arguments (leading axis: this device's
         agents) and returns agent-batched outputs; positional arguments in `replicated` are the same
         for every agent (e.g. the segment's `analyse` flag). With one device, plain jit (the same
-        program as before sharding existed)."""
+        computation as before sharding existed) whose outputs are placed as `put` places a restored
+        state: a fresh run's state and a resumed one then reach the segment with the same sharding,
+        so a resume reuses the compiled segment (XLA's cache) instead of compiling a second program
+        that differs only in its sharding annotations (P() from jit vs P('agents') from `put`)."""
         if self.n == 1:
-            return jax.jit(fn, donate_argnums=donate)
+            return jax.jit(fn, donate_argnums=donate, out_shardings=self.agents)
 
         def sharded(*args):
             specs = tuple(P() if i in replicated else P(AXIS) for i in range(len(args)))

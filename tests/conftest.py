@@ -50,6 +50,29 @@ def compiles():
     return _COMPILE_EVENTS
 
 
+@pytest.fixture
+def cache_lookups():
+    """A function that returns the persistent-cache events ('/jax/compilation_cache/cache_hits',
+    '.../cache_misses', ...) recorded since its last call; while the test runs every compiled
+    program is cached (no minimum compile time). Skips when the session runs without the cache."""
+    if not jax.config.jax_compilation_cache_dir:
+        pytest.skip("the session's persistent compilation cache is off (NFSAC_TEST_XLA_CACHE=off)")
+    events: list = []
+    listener = lambda event, **kw: events.append(event) if event.startswith("/jax/compilation_cache/") else None  # noqa: E731
+    before = jax.config.jax_persistent_cache_min_compile_time_secs
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    jax.monitoring.register_event_listener(listener)
+
+    def since_last():
+        out = list(events)
+        events.clear()
+        return out
+
+    yield since_last
+    jax.monitoring.unregister_event_listener(listener)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", before)
+
+
 # XLA's fast-compile options (as tests/test_mujoco_envs.py uses): no LLVM optimisation of the CPU
 # code. They halve compile time or better; the compiled code runs slower, which only matters for
 # tests that run long. The program is the same HLO: results match to rounding.

@@ -100,12 +100,17 @@ def test_gaussian_v_critic_td3_and_autotune_run():
             assert float(m["alpha"][0, -1]) != pytest.approx(cfg.alpha)
 
 
-def test_resume_equals_uninterrupted_run(tmp_path):
+def test_resume_equals_uninterrupted_run(tmp_path, cache_lookups):
     cfg_full = tiny(steps=300, out=str(tmp_path / "full"))
     run(cfg_full, progress=False)
     part = str(tmp_path / "part")
     run(tiny(steps=100, out=part), progress=False)
+    cache_lookups()
     run(tiny(steps=300, out=part), resume=True, progress=False)  # resume and extend 100 -> 300
+    # the restored state reaches the programs with the shardings of a fresh run's state, so a
+    # resume compiles nothing new (it once compiled the segment again: P('agents') vs jit's P())
+    lookups = cache_lookups()
+    assert "/jax/compilation_cache/cache_hits" in lookups and "/jax/compilation_cache/cache_misses" not in lookups
     cols = lambda path: [{k: v for k, v in r.items() if k != "wall_s"}
                          for r in __import__("csv").DictReader(open(os.path.join(path, "metrics.csv")))]
     assert cols(part) == cols(str(tmp_path / "full"))
