@@ -74,9 +74,12 @@ def cache_lookups():
 
 
 # XLA's fast-compile options (as tests/test_mujoco_envs.py uses): no LLVM optimisation of the CPU
-# code. They halve compile time or better; the compiled code runs slower, which only matters for
-# tests that run long. The program is the same HLO: results match to rounding.
-FAST_COMPILE = {"xla_backend_optimization_level": 0, "xla_llvm_disable_expensive_passes": True}
+# code, and the classic fusion emitters instead of the MLIR ones (an MJX hopper step: 22 s -> 14 s
+# to compile; the MJX trainer smoke test 384 s -> 305 s, 2026-12-17). They halve compile time or
+# better; the compiled code runs slower (the four-goals learning test: 162 s -> 577 s), which only
+# matters for tests that run long. The program is the same HLO: results match to rounding.
+FAST_COMPILE = {"xla_backend_optimization_level": 0, "xla_llvm_disable_expensive_passes": True,
+                "xla_cpu_use_fusion_emitters": False}
 
 
 class _FastJit:
@@ -118,12 +121,42 @@ def fast_compile():
 # few segments at toy sizes: compile is nearly all of their time, so they compile with FAST_COMPILE.
 # (The learning test, where run time counts, is not among them; test_reliability's slow test runs
 # its training in subprocesses, which keep XLA's default optimisation.)
-FAST_COMPILE_MODULES = {"test_bench_gpu", "test_bench_update", "test_cli", "test_eval_overlap", "test_memory",
-                        "test_mjx_train_smoke", "test_nan_guard", "test_reliability", "test_train"}
+# test_sweep is not: its sweep-point-equals-plain-run test asserts bitwise equality, which the
+# unoptimised code breaks by one ulp (4 agents vmapped vs 2).
+FAST_COMPILE_MODULES = {"test_bench_gpu", "test_bench_update", "test_cli", "test_eval_overlap", "test_host_envs",
+                        "test_input_errors", "test_memory", "test_mjx_train_smoke", "test_nan_guard", "test_optimizer",
+                        "test_reliability", "test_shape", "test_sharding", "test_structural", "test_toy_figures",
+                        "test_toy_metrics", "test_train", "test_video_tensorboard"}
 
 
+# pytest-xdist work units (make test: --dist loadgroup --no-loadscope-reorder): each test file is one
+# unit (its module fixtures compile once, in one worker), except the MJX files, whose tests carry
+# their own xdist_group marks (one unit per MJX task, one per MJX trainer smoke test). The units
+# start longest first, so no long one is left alone at the end: the order of their seconds in the
+# whole-suite profile of 2026-12-17 (docs/TESTS-SPEED.md); a unit not listed runs after these.
+LONGEST_FIRST = ("mjx-smoke-resume", "mjx-smoke-overlap", "test_train", "test_bench_gpu", "test_sweep",
+                 "test_eval_overlap", "test_toy_figures", "test_host_envs", "test_reliability", "test_multiprocess",
+                 "mjx-humanoid_flagrun_harder", "mjx-humanoid", "mjx-humanoid_rllab", "mjx-sparse_humanoid",
+                 "mjx-humanoid_flagrun", "test_learning_four_goals", "mjx-walker2d", "mjx-sparse_halfcheetah",
+                 "mjx-hopper", "mjx-halfcheetah", "test_flows", "test_video_tensorboard", "test_sharding",
+                 "test_optimizer", "mjx-ant")
+
+
+@pytest.hookimpl(tryfirst=True)  # before pytest-xdist's own hook reads the xdist_group marks
 def pytest_collection_modifyitems(config, items):
+    rank = {unit: i for i, unit in enumerate(LONGEST_FIRST)}
+
+    def unit(item):
+        mark = item.get_closest_marker("xdist_group")
+        return mark.args[0] if mark else item.module.__name__.rsplit(".", 1)[-1]
+
     for item in items:
         module = getattr(item, "module", None)
-        if module is not None and module.__name__.rsplit(".", 1)[-1] in FAST_COMPILE_MODULES:
+        if module is None:
+            continue
+        if module.__name__.rsplit(".", 1)[-1] in FAST_COMPILE_MODULES:
             item.fixturenames.insert(0, "fast_compile")
+        if not item.get_closest_marker("xdist_group"):
+            item.add_marker(pytest.mark.xdist_group(unit(item)))
+    # stable: within a unit the tests keep their file order
+    items.sort(key=lambda item: rank.get(unit(item), len(rank)) if getattr(item, "module", None) else len(rank))

@@ -27,7 +27,10 @@ B, T = 2, 3          # envs; the steps the task tests read
 T_RUN, LENGTH = 9, 4  # steps the probe runs; the time limit (ends at 4, 8; after a termination at 1: 5, 9)
 STARTS = {"hopper": "cached"}  # the restart modes: cached starts on hopper, fresh elsewhere
 REFERENCE = ("hopper",)  # the stored final observation also checked against the time-limited task alone
-_FAST_COMPILE = {"xla_backend_optimization_level": 0, "xla_llvm_disable_expensive_passes": True}
+# as tests/conftest.py's FAST_COMPILE: no LLVM optimisation, and XLA's classic CPU fusion emitters
+# (the newer MLIR fusion emitters took ~1.5x as long to compile an MJX step here)
+_FAST_COMPILE = {"xla_backend_optimization_level": 0, "xla_llvm_disable_expensive_passes": True,
+                 "xla_cpu_use_fusion_emitters": False}
 
 SIZES = {  # task: (observation_size, action_size)
     "ant": (27, 8),
@@ -158,7 +161,13 @@ def _avals(tree):
 # ------------------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("name", list(SIZES))
+def by_task(names):
+    """pytest params of task names, each in its task's xdist group: a task's tests share one worker
+    (its probe compiles once there) and different tasks spread over the workers (make test)."""
+    return [pytest.param(n, marks=pytest.mark.xdist_group(f"mjx-{n}")) for n in names]
+
+
+@pytest.mark.parametrize("name", by_task(SIZES))
 def test_task_resets_and_steps(harness, name):
     h = harness(name)
     obs_size, act_size = SIZES[name]
@@ -180,6 +189,7 @@ def test_task_resets_and_steps(harness, name):
     assert h.probe._cache_size() == 1
 
 
+@pytest.mark.xdist_group("mjx-sparse_halfcheetah")
 def test_sparse_halfcheetah_reward(harness):
     h = harness("sparse_halfcheetah")
     task = h.task
@@ -197,6 +207,7 @@ def test_sparse_halfcheetah_reward(harness):
     assert np.asarray(h.base[2][1]).max() == 0.0  # starting near x = 0: no reward
 
 
+@pytest.mark.xdist_group("mjx-sparse_humanoid")
 def test_sparse_humanoid_reward_and_termination(harness):
     h = harness("sparse_humanoid")
     task = h.task
@@ -224,6 +235,7 @@ def test_sparse_humanoid_reward_and_termination(harness):
     assert np.asarray(done[0]).tolist() == [1.0, 0.0]
 
 
+@pytest.mark.xdist_group("mjx-humanoid_rllab")
 def test_humanoid_rllab_observation_reward_termination(harness):
     h = harness("humanoid_rllab")
     task = h.task
@@ -260,6 +272,7 @@ def test_humanoid_rllab_observation_reward_termination(harness):
     np.testing.assert_allclose(np.asarray(metrics["lin_vel_reward"][1:, 0]), np.diff(com_x) / dt, atol=2e-3)
 
 
+@pytest.mark.xdist_group("mjx-humanoid_flagrun")
 def test_flagrun_moves_flag_when_reached(harness):
     h = harness("humanoid_flagrun")
     task = h.task
@@ -289,6 +302,7 @@ def test_flagrun_moves_flag_when_reached(harness):
     assert np.isfinite(np.asarray(rew)).all()
 
 
+@pytest.mark.xdist_group("mjx-humanoid_flagrun_harder")
 def test_flagrun_harder_lies_down_is_pushed_and_times_out_on_ground(harness):
     h = harness("humanoid_flagrun_harder")
     task = h.task
@@ -332,7 +346,7 @@ def test_every_mjx_task_is_covered():
     assert set(SIZES) == set(TERMINAL_Z) == set(envs.names()) - set(envs.TOY_TASKS)
 
 
-@pytest.mark.parametrize("name", list(SIZES))
+@pytest.mark.parametrize("name", by_task(SIZES))
 def test_auto_reset_past_time_limit_and_termination(harness, name):
     """env 0 starts normally: done exactly at steps 4 and 8, both truncations; env 1 starts in a
     terminal configuration where the task has a termination: done at step 1 (not a truncation),
