@@ -4,11 +4,10 @@ VENV    ?= .venv
 BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 PYTEST_ARGS ?=
-# pytest-xdist workers for make test / test-fast: one per core (CI: 2). A work unit is a whole test
-# file (its module fixtures compile once) or, for the MJX files, one task (tests/conftest.py); the
-# longest units start first (--no-loadscope-reorder keeps the conftest's order).
+# pytest-xdist workers for make test / test-fast: one per core (CI: 2); whole test files go to one
+# worker (--dist loadfile), so a file's module fixtures (one MJX program per task) compile once.
 TEST_WORKERS ?= 2
-XDIST    := $(if $(filter-out 0 1,$(TEST_WORKERS)),-n $(TEST_WORKERS) --dist loadgroup --no-loadscope-reorder,)
+XDIST    := $(if $(filter-out 0 1,$(TEST_WORKERS)),-n $(TEST_WORKERS) --dist loadfile,)
 
 TASK     ?= hopper
 PROTOCOL ?= gpu

@@ -129,34 +129,8 @@ FAST_COMPILE_MODULES = {"test_bench_gpu", "test_bench_update", "test_cli", "test
                         "test_toy_metrics", "test_train", "test_video_tensorboard"}
 
 
-# pytest-xdist work units (make test: --dist loadgroup --no-loadscope-reorder): each test file is one
-# unit (its module fixtures compile once, in one worker), except the MJX files, whose tests carry
-# their own xdist_group marks (one unit per MJX task, one per MJX trainer smoke test). The units
-# start longest first, so no long one is left alone at the end: the order of their seconds in the
-# whole-suite profile of 2026-12-17 (docs/TESTS-SPEED.md); a unit not listed runs after these.
-LONGEST_FIRST = ("mjx-smoke-resume", "mjx-smoke-overlap", "test_train", "test_bench_gpu", "test_sweep",
-                 "test_eval_overlap", "test_toy_figures", "test_host_envs", "test_reliability", "test_multiprocess",
-                 "mjx-humanoid_flagrun_harder", "mjx-humanoid", "mjx-humanoid_rllab", "mjx-sparse_humanoid",
-                 "mjx-humanoid_flagrun", "test_learning_four_goals", "mjx-walker2d", "mjx-sparse_halfcheetah",
-                 "mjx-hopper", "mjx-halfcheetah", "test_flows", "test_video_tensorboard", "test_sharding",
-                 "test_optimizer", "mjx-ant")
-
-
-@pytest.hookimpl(tryfirst=True)  # before pytest-xdist's own hook reads the xdist_group marks
 def pytest_collection_modifyitems(config, items):
-    rank = {unit: i for i, unit in enumerate(LONGEST_FIRST)}
-
-    def unit(item):
-        mark = item.get_closest_marker("xdist_group")
-        return mark.args[0] if mark else item.module.__name__.rsplit(".", 1)[-1]
-
     for item in items:
         module = getattr(item, "module", None)
-        if module is None:
-            continue
-        if module.__name__.rsplit(".", 1)[-1] in FAST_COMPILE_MODULES:
+        if module is not None and module.__name__.rsplit(".", 1)[-1] in FAST_COMPILE_MODULES:
             item.fixturenames.insert(0, "fast_compile")
-        if not item.get_closest_marker("xdist_group"):
-            item.add_marker(pytest.mark.xdist_group(unit(item)))
-    # stable: within a unit the tests keep their file order
-    items.sort(key=lambda item: rank.get(unit(item), len(rank)) if getattr(item, "module", None) else len(rank))

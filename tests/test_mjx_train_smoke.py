@@ -16,7 +16,6 @@ KW = dict(seeds=2, num_envs=2, updates_per_iter=2, batch_size=8, buffer_size=64,
 
 
 @pytest.mark.mjx
-@pytest.mark.xdist_group("mjx-smoke-resume")  # the two tests may run on different workers (make test)
 def test_sacnf_trains_on_mjx_hopper(tmp_path):
     cfg = resolve("hopper-sacnf-fast", **KW, steps=16, out=str(tmp_path / "hopper"))
     assert cfg.eval_mode == "overlap"  # the fast presets' mode: evaluations in flight hold MJX states too
@@ -45,7 +44,6 @@ def test_sacnf_trains_on_mjx_hopper(tmp_path):
 
 
 @pytest.mark.mjx
-@pytest.mark.xdist_group("mjx-smoke-overlap")
 def test_overlapped_evaluation_on_mjx_hopper():
     """eval_mode overlap (the fast presets' mode) with MJX states: the evaluation episodes and the
     training envs step as one batch, and the reported returns are those of eval_mode end."""

@@ -161,13 +161,7 @@ def _avals(tree):
 # ------------------------------------------------------------------------------------------------
 
 
-def by_task(names):
-    """pytest params of task names, each in its task's xdist group: a task's tests share one worker
-    (its probe compiles once there) and different tasks spread over the workers (make test)."""
-    return [pytest.param(n, marks=pytest.mark.xdist_group(f"mjx-{n}")) for n in names]
-
-
-@pytest.mark.parametrize("name", by_task(SIZES))
+@pytest.mark.parametrize("name", list(SIZES))
 def test_task_resets_and_steps(harness, name):
     h = harness(name)
     obs_size, act_size = SIZES[name]
@@ -189,7 +183,6 @@ def test_task_resets_and_steps(harness, name):
     assert h.probe._cache_size() == 1
 
 
-@pytest.mark.xdist_group("mjx-sparse_halfcheetah")
 def test_sparse_halfcheetah_reward(harness):
     h = harness("sparse_halfcheetah")
     task = h.task
@@ -207,7 +200,6 @@ def test_sparse_halfcheetah_reward(harness):
     assert np.asarray(h.base[2][1]).max() == 0.0  # starting near x = 0: no reward
 
 
-@pytest.mark.xdist_group("mjx-sparse_humanoid")
 def test_sparse_humanoid_reward_and_termination(harness):
     h = harness("sparse_humanoid")
     task = h.task
@@ -235,7 +227,6 @@ def test_sparse_humanoid_reward_and_termination(harness):
     assert np.asarray(done[0]).tolist() == [1.0, 0.0]
 
 
-@pytest.mark.xdist_group("mjx-humanoid_rllab")
 def test_humanoid_rllab_observation_reward_termination(harness):
     h = harness("humanoid_rllab")
     task = h.task
@@ -272,7 +263,6 @@ def test_humanoid_rllab_observation_reward_termination(harness):
     np.testing.assert_allclose(np.asarray(metrics["lin_vel_reward"][1:, 0]), np.diff(com_x) / dt, atol=2e-3)
 
 
-@pytest.mark.xdist_group("mjx-humanoid_flagrun")
 def test_flagrun_moves_flag_when_reached(harness):
     h = harness("humanoid_flagrun")
     task = h.task
@@ -302,7 +292,6 @@ def test_flagrun_moves_flag_when_reached(harness):
     assert np.isfinite(np.asarray(rew)).all()
 
 
-@pytest.mark.xdist_group("mjx-humanoid_flagrun_harder")
 def test_flagrun_harder_lies_down_is_pushed_and_times_out_on_ground(harness):
     h = harness("humanoid_flagrun_harder")
     task = h.task
@@ -346,7 +335,7 @@ def test_every_mjx_task_is_covered():
     assert set(SIZES) == set(TERMINAL_Z) == set(envs.names()) - set(envs.TOY_TASKS)
 
 
-@pytest.mark.parametrize("name", by_task(SIZES))
+@pytest.mark.parametrize("name", list(SIZES))
 def test_auto_reset_past_time_limit_and_termination(harness, name):
     """env 0 starts normally: done exactly at steps 4 and 8, both truncations; env 1 starts in a
     terminal configuration where the task has a termination: done at step 1 (not a truncation),
