@@ -74,10 +74,9 @@ def cache_lookups():
 
 
 # XLA's fast-compile options (as tests/test_mujoco_envs.py uses): no LLVM optimisation of the CPU
-# code, and the classic fusion emitters instead of the MLIR ones (an MJX hopper step: 22 s -> 14 s
-# to compile; the MJX trainer smoke test 384 s -> 305 s, 2026-12-17). They halve compile time or
-# better; the compiled code runs slower (the four-goals learning test: 162 s -> 577 s), which only
-# matters for tests that run long. The program is the same HLO: results match to rounding.
+# code, and the classic fusion emitters instead of the MLIR ones. They halve compile time or
+# better; the compiled code runs much slower, which only matters for tests that run long (figures:
+# docs/TESTS-SPEED.md). The program is the same HLO: results match to rounding.
 FAST_COMPILE = {"xla_backend_optimization_level": 0, "xla_llvm_disable_expensive_passes": True,
                 "xla_cpu_use_fusion_emitters": False}
 

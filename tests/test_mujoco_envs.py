@@ -28,7 +28,7 @@ T_RUN, LENGTH = 9, 4  # steps the probe runs; the time limit (ends at 4, 8; afte
 STARTS = {"hopper": "cached"}  # the restart modes: cached starts on hopper, fresh elsewhere
 REFERENCE = ("hopper",)  # the stored final observation also checked against the time-limited task alone
 # as tests/conftest.py's FAST_COMPILE: no LLVM optimisation, and XLA's classic CPU fusion emitters
-# (the newer MLIR fusion emitters took ~1.5x as long to compile an MJX step here)
+# (the newer MLIR fusion emitters compile an MJX step slower here: docs/TESTS-SPEED.md)
 _FAST_COMPILE = {"xla_backend_optimization_level": 0, "xla_llvm_disable_expensive_passes": True,
                  "xla_cpu_use_fusion_emitters": False}
 
