@@ -5,7 +5,6 @@ uninterrupted one-process run (to float rounding, as tests/test_sharding.py: a d
 agent rounds a few reductions differently from one vmapping 4); process 0 alone writes the files and
 reports; bad distributed flags are refused (exit 2, one line) before anything starts. Each process
 compiles its own program, on the shared 2-core CPU: slow."""
-import csv
 import json
 import os
 import socket
@@ -16,6 +15,8 @@ import numpy as np
 import pytest
 
 from nfsac_jax.cli import main
+
+from _helpers import assert_refused, metrics_rows, rows_close
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 FLAGS = ["train", "--preset", "four_goals-sacnf", "--eval-every", "100", "--seeds", "4", "--batch-size", "16",
@@ -67,26 +68,6 @@ def _errors(results):
     return ["\n".join([x for x in err.splitlines() if keep(x)][:40]) for _, _, err in results]
 
 
-def _rows(path):
-    with open(os.path.join(path, "metrics.csv")) as f:
-        return [{k: v for k, v in r.items() if k != "wall_s"} for r in csv.DictReader(f)]
-
-
-def _close(a, b):
-    """Integer cells equal, float cells within 1e-5 relative (+1e-6), empty cells empty."""
-    if a.keys() != b.keys():
-        return False
-    for k in a:
-        if a[k] == b[k]:
-            continue
-        if "" in (a[k], b[k]) or k in ("seed", "env_steps", "updates", "eval_env_steps"):
-            return False
-        x, y = float(a[k]), float(b[k])
-        if abs(x - y) > 1e-6 + 1e-5 * abs(y):
-            return False
-    return True
-
-
 @pytest.mark.slow
 def test_two_processes_equal_one_and_resume(tmp_path):
     from flax import serialization
@@ -95,13 +76,13 @@ def test_two_processes_equal_one_and_resume(tmp_path):
     _one(["--steps", "200", "--out", str(one)])
     first = _two(["--steps", "100", "--out", str(two)])
     assert [rc for rc, _, _ in first] == [0, 0], _errors(first)
-    assert len(_rows(two)) == 4  # one segment: a row per seed
+    assert len(metrics_rows(two)) == 4  # one segment: a row per seed
     second = _two(["--steps", "200", "--out", str(two), "--resume"])
     assert [rc for rc, _, _ in second] == [0, 0], _errors(second)
     assert "done: best eval return" in second[0][1] and "done" not in second[1][1]  # process 0 reports
-    a, b = _rows(two), _rows(one)
+    a, b = metrics_rows(two), metrics_rows(one)
     assert len(a) == len(b) == 8
-    assert all(_close(x, y) for x, y in zip(a, b)), (a, b)
+    assert all(rows_close(x, y) for x, y in zip(a, b)), (a, b)
     assert sorted(os.listdir(two)) == sorted(os.listdir(one))  # no file of the other process
     assert sorted(os.listdir(two / "checkpoints")) == ["100", "200"]
     s2, s1 = (json.load(open(p / "summary.json")) for p in (two, one))
@@ -133,11 +114,4 @@ def test_two_processes_equal_one_and_resume(tmp_path):
 ])
 def test_bad_distributed_flags_exit_2_before_anything(flags, expect, tmp_path, capsys):
     out = tmp_path / "never"
-    try:
-        code = main([*FLAGS, "--steps", "100", "--out", str(out), *flags])
-    except SystemExit as exc:
-        code = exc.code
-    assert code == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and expect in err[0], err
-    assert not out.exists()
+    assert_refused(main, [*FLAGS, "--steps", "100", "--out", str(out), *flags], capsys, expect, out)

@@ -4,12 +4,13 @@ interrupted and resumed on 4 devices gives the metrics of the uninterrupted run 
 float rounding: a device vmapping 1 agent rounds a few reductions differently from one vmapping 4),
 its checkpoint restores bit for bit and sharded over the 4 devices, and an agent count that does not
 divide over them is refused (exit 2, both numbers). Three compiles: slow on a loaded 2-core CPU."""
-import csv
 import json
 import os
 import subprocess
 import sys
 import textwrap
+
+from _helpers import metrics_rows, rows_close
 
 SCRIPT = textwrap.dedent("""
     import json, os, sys
@@ -43,26 +44,6 @@ SCRIPT = textwrap.dedent("""
 """)
 
 
-def _rows(path):
-    with open(os.path.join(path, "metrics.csv")) as f:
-        return [{k: v for k, v in r.items() if k != "wall_s"} for r in csv.DictReader(f)]
-
-
-def _close(a, b):
-    """Integer cells equal, float cells within 1e-5 relative (+1e-6), empty cells empty."""
-    if a.keys() != b.keys():
-        return False
-    for k in a:
-        if a[k] == b[k]:
-            continue
-        if "" in (a[k], b[k]) or k in ("seed", "env_steps", "updates", "eval_env_steps"):
-            return False
-        x, y = float(a[k]), float(b[k])
-        if abs(x - y) > 1e-6 + 1e-5 * abs(y):
-            return False
-    return True
-
-
 def test_four_devices_equal_one_and_resume_equals_uninterrupted(tmp_path):
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4", JAX_PLATFORMS="cpu",
                PYTHONPATH=os.pathsep.join([os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
@@ -73,9 +54,9 @@ def test_four_devices_equal_one_and_resume_equals_uninterrupted(tmp_path):
     info = json.loads(proc.stdout.strip().splitlines()[-1])
     assert info["devices"] == 4 and "agents" in info["spec"]
     assert info["restored_equal"] and info["restored_devices"] == [4]  # the resume starts from the same bits
-    one, four = _rows(tmp_path / "one"), _rows(tmp_path / "four")
+    one, four = metrics_rows(tmp_path / "one"), metrics_rows(tmp_path / "four")
     assert len(one) == len(four) == 8
-    assert all(_close(a, b) for a, b in zip(four, one)), (four, one)
+    assert all(rows_close(a, b) for a, b in zip(four, one)), (four, one)
     assert info["bad_code"] == 2 and not info["bad_exists"]
     line = [x for x in proc.stderr.splitlines() if x.startswith("nfsac: error:")]
     assert len(line) == 1 and "devices:" in line[0] and "3 agents" in line[0] and "4 devices" in line[0], line

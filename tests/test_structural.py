@@ -4,7 +4,6 @@ has the plan and a flat summary, and tables, curves and the toy table read it; a
 finished run and resumes the unfinished one to the uninterrupted rows; bad structural values are
 refused (exit 2, one line) before anything is created or compiled. Two tiny programs (compiled with
 conftest's FAST_COMPILE); the plain reference runs load them from the session's compilation cache."""
-import csv
 import json
 import os
 import shutil
@@ -15,6 +14,8 @@ from nfsac_jax import structural
 from nfsac_jax.cli import main
 from nfsac_jax.config import resolve
 
+from _helpers import assert_refused, exit_code, metrics_rows
+
 pytestmark = pytest.mark.usefixtures("fast_compile")
 
 TINY = dict(steps=200, eval_every=100, seeds=2, batch_size=16, buffer_size=300, start_steps=20,
@@ -24,18 +25,6 @@ FLAGS = ["--preset", "four_goals-sacnf", "--steps", "200", "--eval-every", "100"
          "--analysis-every", "0", "--quiet"]
 GRID = ["--sweep", "flows=1,2", "--sweep", "alpha=0.02,0.1"]
 ALPHAS = [0.02, 0.1]
-
-
-def _rows(folder):
-    with open(os.path.join(folder, "metrics.csv")) as f:
-        return [{k: v for k, v in r.items() if k != "wall_s"} for r in csv.DictReader(f)]
-
-
-def _code(argv):
-    try:
-        return main(argv)
-    except SystemExit as exc:
-        return exc.code
 
 
 @pytest.fixture(scope="module")
@@ -56,10 +45,10 @@ def test_layout_each_run_is_the_plain_run(swept, tmp_path):
         sub = swept / f"flows={flows}"
         plain = run(resolve("four_goals-sacnf", **TINY, flows=flows, sweep={"alpha": ALPHAS},
                             out=str(tmp_path / f"plain{flows}")), progress=False)
-        assert _rows(sub) == _rows(plain.out)  # the same program, the same rows, bit for bit
+        assert metrics_rows(sub) == metrics_rows(plain.out)  # the same program, the same rows, bit for bit
         saved = json.load(open(sub / "config.json"))
         assert saved == dict(plain.config.to_dict(), out=str(sub))
-    assert _rows(swept / "flows=1") != _rows(swept / "flows=2")
+    assert metrics_rows(swept / "flows=1") != metrics_rows(swept / "flows=2")
     top = json.load(open(swept / "summary.json"))
     assert [s["hparams"] for s in top["settings"]] == [{"flows": f, "alpha": a} for f in (1, 2) for a in ALPHAS]
     for s in top["settings"]:
@@ -111,7 +100,7 @@ def test_resume_skips_the_finished_run_and_resumes_the_other(swept, tmp_path, ca
     os.remove(part / "summary.json")
     os.remove(part / "flows=2" / "summary.json")
     shutil.rmtree(part / "flows=2" / "checkpoints" / "200")
-    rows = _rows(part / "flows=2")
+    rows = metrics_rows(part / "flows=2")
     with open(part / "flows=2" / "metrics.csv") as f:
         lines = f.readlines()
     with open(part / "flows=2" / "metrics.csv", "w") as f:
@@ -125,14 +114,14 @@ def test_resume_skips_the_finished_run_and_resumes_the_other(swept, tmp_path, ca
     assert res.runs[0] is None and res.runs[1] is not None  # flows=1 skipped, flows=2 trained on
     assert "[1/2] flows=1: finished, skipped" in capsys.readouterr().out
     assert {n: os.stat(part / "flows=1" / n).st_mtime_ns for n in finished} == finished
-    assert _rows(part / "flows=2") == _rows(swept / "flows=2")  # resumed = uninterrupted
+    assert metrics_rows(part / "flows=2") == metrics_rows(swept / "flows=2")  # resumed = uninterrupted
     strip = lambda s: [{k: v for k, v in p.items() if k != "wall_s"} for p in s["settings"]]  # noqa: E731
     assert strip(json.load(open(part / "summary.json"))) == strip(json.load(open(swept / "summary.json")))
     # another grid, or no --resume, is refused and changes nothing
     before = {p: os.stat(p).st_mtime_ns for p in part.rglob("*") if p.is_file()}
     for argv, expect in (([*GRID[:1], "flows=1,3", *GRID[2:], "--resume"], "resume: sweep: the folder's structural grid"),
                          (GRID, "exists and is not empty; pass --resume")):
-        assert _code(["train", *FLAGS, *argv, "--out", str(part)]) == 2
+        assert exit_code(main, ["train", *FLAGS, *argv, "--out", str(part)]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and expect in err[0], err
     assert {p: os.stat(p).st_mtime_ns for p in part.rglob("*") if p.is_file()} == before
@@ -155,10 +144,7 @@ def test_resume_skips_the_finished_run_and_resumes_the_other(swept, tmp_path, ca
 def test_bad_structural_value_exit_2_before_anything(preset, flags, expect, tmp_path, capsys):
     out = tmp_path / "never"
     argv = ["train", *FLAGS, "--preset", preset, "--out", str(out), *flags]
-    assert _code(argv) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and expect in err[0], err
-    assert not out.exists()  # the first setting is valid in most: nothing of it ran
+    assert_refused(main, argv, capsys, expect, out)  # the first setting is valid in most: nothing of it ran
 
 
 def test_grid_parsing_and_settings():

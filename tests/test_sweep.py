@@ -16,6 +16,8 @@ from nfsac_jax.config import ConfigError, resolve, validate
 from nfsac_jax.runner import NonFiniteError, run
 from nfsac_jax.trainer import make_train, seed_keys
 
+from _helpers import assert_refused
+
 TINY = dict(steps=200, eval_every=100, seeds=2, batch_size=16, buffer_size=300, start_steps=20, flows=1,
             hidden=(8,), critic_hidden=(8,), eval_episodes=1, analysis_every=0)
 ALPHAS = (0.02, 0.1)
@@ -146,14 +148,7 @@ def test_bad_sweep_one_line_exit_2_before_compiling(flags, expect, tmp_path, cap
     out = tmp_path / "never"
     argv = ["train", "--preset", "four_goals-sac", "--steps", "100", "--eval-every", "100", "--seeds", "1",
             "--quiet", "--out", str(out), *flags]
-    try:
-        code = main(argv)
-    except SystemExit as exc:
-        code = exc.code
-    assert code == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and expect in err[0], err
-    assert not out.exists()
+    assert_refused(main, argv, capsys, expect, out)
 
 
 def test_sweep_config_round_trips_and_names_points():
