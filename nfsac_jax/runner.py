@@ -12,6 +12,7 @@ Run folder (`--out`):
 """
 from __future__ import annotations
 
+import collections
 import csv
 import dataclasses
 import io
@@ -264,11 +265,10 @@ def rows_from_metrics(m: dict, seeds: int, wall_s: float, agents=None) -> list:
     return rows
 
 
-def _drained_rows(program: Program, state, agents: list, wall_s: float, last_ckpt: Optional[str],
-                  layout: Optional[sharding.Layout] = None) -> list:
+def _drained_rows(drain, state, agents: list, wall_s: float, last_ckpt: Optional[str]) -> list:
     """Rows of the evaluations in flight at the end of a run (eval_mode overlap), finished by
-    `Program.drain`; oldest first. Training metrics are empty in these rows."""
-    drain = layout.jit(jax.vmap(program.drain)) if layout is not None else jax.jit(jax.vmap(program.drain))
+    `drain` (the jitted, agent-vmapped `Program.drain`); oldest first. Training metrics are empty
+    in these rows."""
     means, stds, started = sharding.gather(drain(state))
     steps, updates = sharding.gather((state.env_steps, state.updates))
     rows = []
@@ -307,6 +307,54 @@ def first_nonfinite(m: dict) -> Optional[tuple[str, int, int]]:
     return None
 
 
+# ---------------------------------------------------------------- the compiled programs
+@dataclass
+class Compiled:
+    """One config's program and its jitted, agent-vmapped entry points (placed by `layout`)."""
+    program: Program
+    layout: sharding.Layout
+    init: Any
+    segment: Any
+    drain: Any
+
+
+# Fields only the host loop reads (how long, where to, how often to checkpoint): runs that differ
+# in these alone trace and compile the same programs.
+HOST_LOOP_FIELDS = ("steps", "out", "checkpoint_every", "keep", "devices")
+_COMPILED: "collections.OrderedDict[tuple, Compiled]" = collections.OrderedDict()
+_COMPILED_KEEP = 4  # programs kept (an MJX program holds its executables: tens of MB)
+
+
+def compiled(cfg: Config, n_devices: int) -> Compiled:
+    """The programs of `cfg` on `n_devices`, built once per process: a resumed or repeated run in
+    the same process (a notebook, `run` then `run(..., resume=True)`, a test suite) reuses the
+    jitted functions, so nothing is traced or compiled again (across processes, XLA's persistent
+    cache saves the compile, not the trace). Keyed by every field but HOST_LOOP_FIELDS."""
+    d = cfg.to_dict()
+    key = (json.dumps({k: v for k, v in d.items() if k not in HOST_LOOP_FIELDS}, sort_keys=True),
+           n_devices, jax.process_count())
+    hit = _COMPILED.get(key)
+    if hit is not None:
+        _COMPILED.move_to_end(key)
+        hit.program.cfg = cfg  # equal in every field the programs read
+        return hit
+    program = Program(cfg)  # builds the environment (cheap; MJX models compile later, in jit)
+    layout = sharding.Layout(n_devices)
+    c = Compiled(program, layout,
+                 init=layout.jit(jax.vmap(program.init)),
+                 segment=layout.jit(jax.vmap(program.segment, in_axes=(0, None, 0)), replicated=(1,), donate=(0,)),
+                 drain=layout.jit(jax.vmap(program.drain)))
+    _COMPILED[key] = c
+    while len(_COMPILED) > _COMPILED_KEEP:
+        _COMPILED.popitem(last=False)
+    return c
+
+
+def forget_compiled() -> None:
+    """Drop the programs `compiled` keeps (their memory; the next run traces again)."""
+    _COMPILED.clear()
+
+
 # ---------------------------------------------------------------- the run
 def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bool = True, stream=None,
         tensorboard: bool = False) -> Result:
@@ -315,10 +363,10 @@ def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bo
     agents = _agent_fields(cfg)
     n_devices = sharding.resolve_devices(cfg.devices, len(agents))
     meta = prepare_out(cfg, resume, overwrite)
-    program = Program(cfg)  # builds the environment (cheap; MJX models compile later, in jit)
+    c = compiled(cfg, n_devices)
+    program, layout, init, segment = c.program, c.layout, c.init, c.segment
     check_memory(cfg, program.obs_size, program.act_size, n_devices)
     jax.config.update("jax_default_matmul_precision", cfg.matmul_precision)
-    layout = sharding.Layout(n_devices)
     swept = sweep_lib.columns(cfg)
 
     out = cfg.out
@@ -341,13 +389,11 @@ def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bo
     # rounding in XLA's fusions: tests/test_sweep.py).
     keys = layout.put(sweep_lib.agent_keys(cfg))
     hparams = layout.put(sweep_lib.agent_hparams(program, cfg)) if swept else None
-    init = layout.jit(jax.vmap(program.init))
-    segment = layout.jit(jax.vmap(program.segment, in_axes=(0, None, 0)), replicated=(1,), donate=(0,))
 
     rows: list = []
     wall_before = 0.0
     if meta is not None:
-        template = layout.abstract(jax.eval_shape(init, keys, hparams))
+        template = layout.abstract(init.eval_shape(keys, hparams))  # jit's own: no new trace
         sharding.barrier("restore")
         try:
             state, meta = ckpt.restore(os.path.join(out, "checkpoints"), template)
@@ -392,7 +438,7 @@ def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bo
                 last_ckpt = os.path.join(out, "checkpoints", str(done_steps))
 
     if cfg.eval_mode == "overlap":  # the evaluations still in flight, finished here
-        rows.extend(_drained_rows(program, state, agents, wall(), last_ckpt, layout))
+        rows.extend(_drained_rows(c.drain, state, agents, wall(), last_ckpt))
         if out is not None and primary:
             atomic_write(os.path.join(out, "metrics.csv"), csv_text(rows, swept))
             if tensorboard:  # host side, from the CSV just written (nfsac_jax/tensorboard.py)

@@ -100,13 +100,20 @@ def test_gaussian_v_critic_td3_and_autotune_run():
             assert float(m["alpha"][0, -1]) != pytest.approx(cfg.alpha)
 
 
-def test_resume_equals_uninterrupted_run(tmp_path, cache_lookups):
+def test_resume_equals_uninterrupted_run(tmp_path, cache_lookups, compiles):
+    from nfsac_jax.runner import forget_compiled
+
     cfg_full = tiny(steps=300, out=str(tmp_path / "full"))
     run(cfg_full, progress=False)
     part = str(tmp_path / "part")
     run(tiny(steps=100, out=part), progress=False)
+    compiles.clear()
+    run(tiny(steps=200, out=part), resume=True, progress=False)  # resume and extend 100 -> 200
+    # in the same process the resume reuses the jitted programs of the first part: no trace, no compile
+    assert not [e for e in compiles if e.endswith(("jaxpr_trace_duration", "backend_compile_duration"))], compiles
+    forget_compiled()  # as a new process: traced again, compiled from XLA's persistent cache
     cache_lookups()
-    run(tiny(steps=300, out=part), resume=True, progress=False)  # resume and extend 100 -> 300
+    run(tiny(steps=300, out=part), resume=True, progress=False)  # 200 -> 300
     # the restored state reaches the programs with the shardings of a fresh run's state, so a
     # resume compiles nothing new (it once compiled the segment again: P('agents') vs jit's P())
     lookups = cache_lookups()
