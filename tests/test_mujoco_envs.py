@@ -80,6 +80,9 @@ class Harness:
             return s, (s.obs, s.reward, s.done, s.metrics, s.info, s.pipeline_state.qpos)
 
         final, traj = jax.lax.scan(body, start, actions)
+        # the final state's avals, read at trace time: returning the state itself (MJX data) costs
+        # a third more compile time
+        self.final_avals = _avals(final)
         ref = None
         if self.name in REFERENCE:  # TimeLimit(task) alone from the same start, to the first time limit
             plain = self.env.env
@@ -89,14 +92,14 @@ class Harness:
                 return s, (s.obs, s.reward)
 
             ref = jax.lax.scan(plain_body, start, actions[:LENGTH])[1]
-        return start, final, traj, ref
+        return start, traj, ref
 
     def __call__(self, qpos=None, info=None, actions=None):
-        """(edited start, state after T_RUN steps, first T steps of (obs, reward, done, metrics, info,
+        """(edited start, first T steps of (obs, reward, done, metrics, info,
         qpos)). qpos: [B, nq] with NaN = keep; info: name -> per-env values, None = keep; actions
         [T_RUN, B, A] (default zeros)."""
-        start, final, traj, _ = self.run(qpos, info, actions)
-        return start, final, jax.tree_util.tree_map(lambda x: x[:T], traj)
+        start, traj, _ = self.run(qpos, info, actions)
+        return start, jax.tree_util.tree_map(lambda x: x[:T], traj)
 
     def run(self, qpos=None, info=None, actions=None):
         """As __call__, all T_RUN steps, and the reference (obs, reward) [LENGTH, B, ...] or None."""
@@ -122,7 +125,7 @@ class Harness:
 
     @property
     def base(self):
-        """(reset state, final state, trajectory) of the unedited zero-action probe."""
+        """(reset state, trajectory) of the unedited zero-action probe."""
         if self._base is None:
             self._base = self()
         return self._base
@@ -169,7 +172,7 @@ def test_task_resets_and_steps(harness, name):
     assert envs.make(name).episode_length == 1000  # the default time limit
 
     actions = jax.random.uniform(jax.random.PRNGKey(1), (T_RUN, B, act_size), minval=-1.0, maxval=1.0)
-    s0, s1, (obs, rew, done, _, info, _) = h(actions=actions)
+    s0, (obs, rew, done, _, info, _) = h(actions=actions)
     assert s0.obs.shape == (B, obs_size) and np.isfinite(np.asarray(s0.obs)).all()
     assert obs.shape == (T, B, obs_size) and rew.shape == (T, B) and done.shape == (T, B)
     assert np.isfinite(np.asarray(obs)).all() and np.isfinite(np.asarray(rew)).all()
@@ -177,7 +180,7 @@ def test_task_resets_and_steps(harness, name):
     assert np.asarray(info["steps"])[-1].tolist() == [T] * B
     # reset and step states have equal structure and avals (strong dtypes): a jitted function fed
     # its own output state does not retrace
-    assert _avals(s0) == _avals(s1)
+    assert _avals(s0) == h.final_avals
     # a second call with other values reuses the compiled probe
     h(actions=-actions)
     assert h.probe._cache_size() == 1
@@ -194,10 +197,10 @@ def test_sparse_halfcheetah_reward(harness):
         np.testing.assert_array_equal(np.asarray(reward(st.pipeline_state)), expected)
 
     # through a step with zero action: x read from the physics state, no termination, no control cost
-    _, _, (_, rew, done, *_rest) = h(qpos=h.qpos_edit(q0=[20.0, None]))
+    _, (_, rew, done, *_rest) = h(qpos=h.qpos_edit(q0=[20.0, None]))
     np.testing.assert_array_equal(np.asarray(rew[0]), [1.0, 0.0])
     assert np.asarray(done).max() == 0.0
-    assert np.asarray(h.base[2][1]).max() == 0.0  # starting near x = 0: no reward
+    assert np.asarray(h.base[1][1]).max() == 0.0  # starting near x = 0: no reward
 
 
 def test_sparse_humanoid_reward_and_termination(harness):
@@ -214,7 +217,7 @@ def test_sparse_humanoid_reward_and_termination(harness):
         np.testing.assert_array_equal(np.asarray(got), [expected] * B)
 
     # through a step: env 0 moved to x = 1 m -> COM beyond 0.6
-    _, _, (_, rew, done, *_rest) = h(qpos=h.qpos_edit(q0=[1.0, None]))
+    _, (_, rew, done, *_rest) = h(qpos=h.qpos_edit(q0=[1.0, None]))
     np.testing.assert_array_equal(np.asarray(rew[0]), [1.0, 0.0])
     assert np.asarray(done[0]).tolist() == [0.0, 0.0]
 
@@ -223,7 +226,7 @@ def test_sparse_humanoid_reward_and_termination(harness):
     for zs, expected in (([0.99, 1.01], [1, 0]), ([1.99, 2.01], [0, 1])):
         st = _set_qpos(s0, lambda q: np.concatenate([q[:, :2], np.array(zs)[:, None], q[:, 3:]], axis=1))
         np.testing.assert_array_equal(np.asarray(term(st.pipeline_state)), expected)
-    _, _, (_, _, done, *_rest) = h(qpos=h.qpos_edit(q2=[2.5, None]))
+    _, (_, _, done, *_rest) = h(qpos=h.qpos_edit(q2=[2.5, None]))
     assert np.asarray(done[0]).tolist() == [1.0, 0.0]
 
 
@@ -245,11 +248,11 @@ def test_humanoid_rllab_observation_reward_termination(harness):
         np.testing.assert_array_equal(np.asarray(term(st.pipeline_state)), expected)
 
     # env 0 lifted to z = 2.5 -> done
-    _, _, (_, _, done, *_rest) = h(qpos=h.qpos_edit(q2=[2.5, None]))
+    _, (_, _, done, *_rest) = h(qpos=h.qpos_edit(q2=[2.5, None]))
     assert np.asarray(done[0]).tolist() == [1.0, 0.0]
     # env 0 lifted to z = 1.9 (healthy: no restart, so the metrics are the step's): it falls freely;
     # env 1 lowered to 1.26 -> feet in the floor, contact forces show
-    _, _, (obs, rew, done, metrics, _, _) = h(qpos=h.qpos_edit(q2=[1.9, 1.26]))
+    _, (obs, rew, done, metrics, _, _) = h(qpos=h.qpos_edit(q2=[1.9, 1.26]))
     assert np.asarray(done).max() == 0.0
     cfrc = np.asarray(obs[0, 1, nq + nv:-3])
     assert np.abs(cfrc).max() > 0.0 and np.abs(cfrc).max() <= 1.0
@@ -266,7 +269,7 @@ def test_humanoid_rllab_observation_reward_termination(harness):
 def test_flagrun_moves_flag_when_reached(harness):
     h = harness("humanoid_flagrun")
     task = h.task
-    s0, _, (_, _, _, _, base_info, _) = h.base
+    s0, (_, _, _, _, base_info, _) = h.base
     flag0 = np.asarray(s0.info["flag"])
     torso = np.asarray(s0.pipeline_state.qpos[:, :2])
     assert (np.abs(flag0) <= np.asarray(task.flag_range)).all()
@@ -281,7 +284,7 @@ def test_flagrun_moves_flag_when_reached(harness):
 
     # env 0: flag under the torso (reached on the first step); env 1: flag about to time out
     edits = {"flag": [torso[0], None], "flag_steps": [None, task.flag_timeout - 1]}
-    _, _, (obs, rew, done, metrics, info, _) = h(info=edits)
+    _, (obs, rew, done, metrics, info, _) = h(info=edits)
     assert np.asarray(metrics["flags_reached"][0])[0] == 1.0
     moved = np.asarray(info["flag"][0])
     assert np.linalg.norm(moved[0] - torso[0]) > 1e-3 and np.linalg.norm(moved[1] - flag0[1]) > 1e-3
@@ -295,7 +298,7 @@ def test_flagrun_moves_flag_when_reached(harness):
 def test_flagrun_harder_lies_down_is_pushed_and_times_out_on_ground(harness):
     h = harness("humanoid_flagrun_harder")
     task = h.task
-    s0, _, (obs, rew, done, _, info, qpos_t) = h.base
+    s0, (obs, rew, done, _, info, qpos_t) = h.base
     qpos = np.asarray(s0.pipeline_state.qpos)
     assert (qpos[:, 2] < 0.45).all()
     # the torso's long (z) axis is horizontal: lying down
@@ -312,7 +315,7 @@ def test_flagrun_harder_lies_down_is_pushed_and_times_out_on_ground(harness):
     assert np.abs(np.asarray(info["push"])).max() == 0.0  # no pushes before frame 100
 
     # env 0: a push frame while the ground counter is 0 -> kicked; env 1: 169 steps on the ground -> ends
-    _, _, (_, rew, done, _, info, _) = h(info={"frame": [120, 121], "ground_steps": [0, 169]})
+    _, (_, rew, done, _, info, _) = h(info={"frame": [120, 121], "ground_steps": [0, 169]})
     push = np.asarray(info["push"][0])
     speed = np.linalg.norm(push[0, :2])
     assert task.push_speed[0] - 0.05 <= speed <= task.push_speed[1] + 0.05
@@ -345,7 +348,7 @@ def test_auto_reset_past_time_limit_and_termination(harness, name):
     z = TERMINAL_Z[name]
     # random actions, so an episode's last observation differs from the start it restarts from
     actions = jax.random.uniform(jax.random.PRNGKey(4), (T_RUN, B, h.env.action_size), minval=-1.0, maxval=1.0)
-    _, _, traj, ref = jax.device_get(h.run(qpos=None if z is None else h.qpos_edit(q2=[None, z]), actions=actions))
+    _, traj, ref = jax.device_get(h.run(qpos=None if z is None else h.qpos_edit(q2=[None, z]), actions=actions))
     obs, reward, done, _, info, _ = traj
     trunc, final_obs, steps = info["truncation"], info["final_obs"], info["steps"]
     ends0 = [4, 8]
