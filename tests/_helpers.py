@@ -1,9 +1,30 @@
-"""Helpers shared by several test modules: a run folder's metrics rows, their comparison to float
-rounding, and a CLI call that must be refused (exit 2, one line on stderr, nothing written)."""
+"""Helpers shared by several test modules: XLA's fast-compile options (for jit and for a test's
+subprocesses), a run folder's metrics rows, their comparison to float rounding, and a CLI call that
+must be refused (exit 2, one line on stderr, nothing written)."""
 from __future__ import annotations
 
 import csv
 import os
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+# XLA's fast-compile options: no LLVM optimisation of the CPU code, and the classic fusion emitters
+# instead of the MLIR ones (they compile an MJX step slower here). They halve compile time or
+# better; the compiled code runs much slower, which only matters for tests that run long (figures:
+# docs/TESTS-SPEED.md). The program is the same HLO: results match to rounding.
+FAST_COMPILE = {"xla_backend_optimization_level": 0, "xla_llvm_disable_expensive_passes": True,
+                "xla_cpu_use_fusion_emitters": False}
+
+
+def subprocess_env(devices: int | None = None) -> dict:
+    """The environment of a test's subprocess (`python -m nfsac_jax ...`, `python -c ...`): this
+    repository on PYTHONPATH, JAX on the CPU, FAST_COMPILE for every compile (XLA_FLAGS; the runs a
+    test compares all start this way), and `devices` forced CPU devices where given."""
+    flags = [f"--{k}={str(v).lower()}" for k, v in FAST_COMPILE.items()]
+    if devices is not None:
+        flags.append(f"--xla_force_host_platform_device_count={devices}")
+    return dict(os.environ, XLA_FLAGS=" ".join(flags), JAX_PLATFORMS="cpu",
+                PYTHONPATH=os.pathsep.join([ROOT, os.environ.get("PYTHONPATH", "")]))
 
 
 def metrics_rows(folder, drop=("wall_s",)) -> list[dict]:

@@ -73,12 +73,7 @@ def cache_lookups():
     jax.config.update("jax_persistent_cache_min_compile_time_secs", before)
 
 
-# XLA's fast-compile options (as tests/test_mujoco_envs.py uses): no LLVM optimisation of the CPU
-# code, and the classic fusion emitters instead of the MLIR ones. They halve compile time or
-# better; the compiled code runs much slower, which only matters for tests that run long (figures:
-# docs/TESTS-SPEED.md). The program is the same HLO: results match to rounding.
-FAST_COMPILE = {"xla_backend_optimization_level": 0, "xla_llvm_disable_expensive_passes": True,
-                "xla_cpu_use_fusion_emitters": False}
+from _helpers import FAST_COMPILE  # noqa: E402  (XLA's fast-compile options)
 
 
 class _FastJit:
@@ -118,8 +113,8 @@ def fast_compile():
 
 # The modules whose tests compile training programs (or whole benchmarks) and then run them for a
 # few segments at toy sizes: compile is nearly all of their time, so they compile with FAST_COMPILE.
-# (The learning test, where run time counts, is not among them; test_reliability's slow test runs
-# its training in subprocesses, which keep XLA's default optimisation.)
+# (The learning test, where run time counts, is not among them. Subprocesses the tests start get
+# the same options as XLA_FLAGS: tests/_helpers.py's subprocess_env.)
 # test_sweep is not: its sweep-point-equals-plain-run test asserts bitwise equality, which the
 # unoptimised code breaks by one ulp (4 agents vmapped vs 2).
 FAST_COMPILE_MODULES = {"test_bench_gpu", "test_bench_update", "test_cli", "test_eval_overlap", "test_host_envs",

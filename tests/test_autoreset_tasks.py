@@ -20,9 +20,9 @@ import numpy as np
 import pytest
 
 import envs
+from _helpers import FAST_COMPILE
 
 B, T, LENGTH = 2, 9, 3
-_FAST_COMPILE = {"xla_backend_optimization_level": 0, "xla_llvm_disable_expensive_passes": True}
 
 
 def _pit(env, state):
@@ -65,7 +65,7 @@ def _program(name, starts):
         _, ref = jax.lax.scan(plain_body, s0, actions[:LENGTH])
         return traj, ref
 
-    return env, jax.jit(run, compiler_options=_FAST_COMPILE)
+    return env, jax.jit(run, compiler_options=FAST_COMPILE)
 
 
 @pytest.mark.parametrize("name", sorted(TERMINAL))

@@ -18,6 +18,8 @@ import jax  # noqa: E402
 from envs import host as host_envs  # noqa: E402
 from nfsac_jax.config import ConfigError, resolve, validate  # noqa: E402
 
+from _helpers import subprocess_env  # noqa: E402
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 pytestmark = pytest.mark.skipif(host_envs.available("gym:Hopper-v5") is not None,
                                 reason=f"{host_envs.available('gym:Hopper-v5')}")
@@ -28,8 +30,7 @@ TINY = dict(env="gym:Hopper-v5", policy="gaussian", flows=0, hidden=(16,), criti
 
 
 def _cli(*args):
-    env = dict(os.environ, PYTHONPATH=ROOT, JAX_PLATFORMS="cpu")
-    return subprocess.run([sys.executable, "-m", "nfsac_jax", *args], capture_output=True, text=True, env=env,
+    return subprocess.run([sys.executable, "-m", "nfsac_jax", *args], capture_output=True, text=True, env=subprocess_env(),
                           cwd=ROOT, timeout=600)
 
 

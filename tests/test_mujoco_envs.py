@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 
 import envs
+from _helpers import FAST_COMPILE
 
 pytestmark = pytest.mark.mjx
 
@@ -27,11 +28,6 @@ B, T = 2, 3          # envs; the steps the task tests read
 T_RUN, LENGTH = 9, 4  # steps the probe runs; the time limit (ends at 4, 8; after a termination at 1: 5, 9)
 STARTS = {"hopper": "cached"}  # the restart modes: cached starts on hopper, fresh elsewhere
 REFERENCE = ("hopper",)  # the stored final observation also checked against the time-limited task alone
-# as tests/conftest.py's FAST_COMPILE: no LLVM optimisation, and XLA's classic CPU fusion emitters
-# (the newer MLIR fusion emitters compile an MJX step slower here: docs/TESTS-SPEED.md)
-_FAST_COMPILE = {"xla_backend_optimization_level": 0, "xla_llvm_disable_expensive_passes": True,
-                 "xla_cpu_use_fusion_emitters": False}
-
 SIZES = {  # task: (observation_size, action_size)
     "ant": (27, 8),
     "halfcheetah": (17, 6),
@@ -62,7 +58,7 @@ class Harness:
         self.nq = int(self.task.sys.q_size())
         self.info_spec = INFO_EDITS.get(name, {})
         self.keys = jax.random.split(jax.random.PRNGKey(0), B)
-        self.probe = jax.jit(self._probe, compiler_options=_FAST_COMPILE)
+        self.probe = jax.jit(self._probe, compiler_options=FAST_COMPILE)
         self._base = None
 
     def _probe(self, keys, qpos_set, qpos_mask, info_set, info_mask, actions):

@@ -16,17 +16,11 @@ import pytest
 
 from nfsac_jax.cli import main
 
-from _helpers import assert_refused, metrics_rows, rows_close
+from _helpers import assert_refused, metrics_rows, rows_close, subprocess_env
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 FLAGS = ["train", "--preset", "four_goals-sacnf", "--eval-every", "100", "--seeds", "4", "--batch-size", "16",
          "--buffer-size", "300", "--start-steps", "20", "--flows", "1", "--hidden", "8", "--critic-hidden", "8",
          "--eval-episodes", "1", "--analysis-every", "0", "--quiet"]
-
-
-def _env(devices):
-    return dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={devices}", JAX_PLATFORMS="cpu",
-                PYTHONPATH=os.pathsep.join([ROOT, os.environ.get("PYTHONPATH", "")]))
 
 
 def _free_port():
@@ -37,7 +31,7 @@ def _free_port():
 
 def _one(args):
     proc = subprocess.run([sys.executable, "-m", "nfsac_jax", *FLAGS, *args], capture_output=True, text=True,
-                          env=_env(1), timeout=1500)
+                          env=subprocess_env(devices=1), timeout=1500)
     assert proc.returncode == 0, proc.stderr[-3000:]
     return proc
 
@@ -47,7 +41,7 @@ def _two(args):
     port = _free_port()
     procs = [subprocess.Popen([sys.executable, "-m", "nfsac_jax", *FLAGS, *args, "--coordinator", f"localhost:{port}",
                                "--num-processes", "2", "--process-id", str(i)],
-                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env(2))
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=subprocess_env(devices=2))
              for i in range(2)]
     out = []
     try:

@@ -12,6 +12,8 @@ import pytest
 
 from nfsac_jax.cli import main
 
+from _helpers import subprocess_env
+
 TINY = ["train", "--preset", "four_goals-sac", "--eval-every", "100", "--seeds", "2", "--batch-size", "16",
         "--buffer-size", "300", "--start-steps", "20", "--critic-hidden", "8", "--eval-episodes", "1",
         "--analysis-every", "0", "--quiet"]
@@ -30,11 +32,11 @@ def _ckpts(out):
 @pytest.mark.slow
 def test_sigkill_then_resume_equals_uninterrupted(tmp_path):
     # Every run of this test is a subprocess: the reference, the killed runs and the final resume all
-    # compile with the same XLA options (in this process jax.jit compiles with the tests' fast-compile
-    # options, whose rounding differs in the last bits).
+    # compile with the same XLA options (the tests' fast-compile ones, as XLA_FLAGS).
     cmd = [sys.executable, "-m", "nfsac_jax", *TINY, "--steps", "800"]
+    env = subprocess_env()
     full = str(tmp_path / "full")
-    done = subprocess.run(cmd + ["--out", full], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    done = subprocess.run(cmd + ["--out", full], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
     assert done.returncode == 0, done.stderr.decode()
     out = str(tmp_path / "killed")
     cmd = cmd + ["--out", out]
@@ -42,7 +44,7 @@ def test_sigkill_then_resume_equals_uninterrupted(tmp_path):
     kills = 0
     for attempt in range(6):
         args = cmd + (["--resume"] if _ckpts(out) else ["--overwrite"])
-        proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
         # wait until it has made progress past its starting checkpoint, then kill it at a random moment
         start = _ckpts(out)[-1] if _ckpts(out) else 0
         t0 = time.time()
@@ -61,7 +63,7 @@ def test_sigkill_then_resume_equals_uninterrupted(tmp_path):
     else:
         pytest.fail("the run never finished")
     if _ckpts(out)[-1] < 800:  # killed at the very end: one more resume finishes it
-        done = subprocess.run(cmd + ["--resume"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        done = subprocess.run(cmd + ["--resume"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
         assert done.returncode == 0, done.stderr.decode()
     assert kills >= 1
     assert _rows(out) == _rows(full)

@@ -10,7 +10,7 @@ import subprocess
 import sys
 import textwrap
 
-from _helpers import metrics_rows, rows_close
+from _helpers import metrics_rows, rows_close, subprocess_env
 
 SCRIPT = textwrap.dedent("""
     import json, os, sys
@@ -45,11 +45,8 @@ SCRIPT = textwrap.dedent("""
 
 
 def test_four_devices_equal_one_and_resume_equals_uninterrupted(tmp_path):
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4", JAX_PLATFORMS="cpu",
-               PYTHONPATH=os.pathsep.join([os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
-                                           os.environ.get("PYTHONPATH", "")]))
     proc = subprocess.run([sys.executable, "-c", SCRIPT, str(tmp_path)], capture_output=True, text=True,
-                          env=env, timeout=2400)
+                          env=subprocess_env(devices=4), timeout=2400)
     assert proc.returncode == 0, proc.stderr[-3000:]
     info = json.loads(proc.stdout.strip().splitlines()[-1])
     assert info["devices"] == 4 and "agents" in info["spec"]
