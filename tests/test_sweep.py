@@ -16,7 +16,7 @@ from nfsac_jax.config import ConfigError, resolve, validate
 from nfsac_jax.runner import NonFiniteError, run
 from nfsac_jax.trainer import make_train, seed_keys
 
-from _helpers import assert_refused
+from _helpers import FAST_COMPILE, assert_refused
 
 TINY = dict(steps=200, eval_every=100, seeds=2, batch_size=16, buffer_size=300, start_steps=20, flows=1,
             hidden=(8,), critic_hidden=(8,), eval_episodes=1, analysis_every=0)
@@ -38,7 +38,9 @@ def pure():
     cfg = tiny(alpha=ALPHAS[0])
     train = make_train(cfg)
     keys = seed_keys(cfg)
-    _, const = jax.jit(jax.vmap(train))(keys)
+    # the constant program with XLA's fast-compile options (it is compared to rounding only; the
+    # traced and swept programs, compared bit for bit, keep the default optimisation)
+    _, const = jax.jit(jax.vmap(train), compiler_options=FAST_COMPILE)(keys)
     traced = jax.jit(jax.vmap(train))
     plain = [traced(keys, stacked(train.program.hparams(tiny(alpha=a)), cfg.seeds))[1] for a in ALPHAS]
     scfg = tiny(sweep={"alpha": list(ALPHAS)})
