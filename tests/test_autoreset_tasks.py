@@ -22,6 +22,11 @@ import pytest
 import envs
 from _helpers import FAST_COMPILE
 
+# without the classic fusion emitters: with them XLA computes `obs` and `final_obs` of a step that
+# did not end (the same value) in two fusions that round one ulp apart, and the exact check below
+# fails (seen on four_goals); the toy program compiles in about a second either way
+_COMPILE = {k: v for k, v in FAST_COMPILE.items() if k != "xla_cpu_use_fusion_emitters"}
+
 B, T, LENGTH = 2, 9, 3
 
 
@@ -65,7 +70,7 @@ def _program(name, starts):
         _, ref = jax.lax.scan(plain_body, s0, actions[:LENGTH])
         return traj, ref
 
-    return env, jax.jit(run, compiler_options=FAST_COMPILE)
+    return env, jax.jit(run, compiler_options=_COMPILE)
 
 
 @pytest.mark.parametrize("name", sorted(TERMINAL))
