@@ -15,7 +15,7 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 from envs.base import Env, State  # noqa: F401
-from envs.wrappers import AutoReset, TimeLimit  # noqa: F401
+from envs.wrappers import AutoReset, TimeLimit, Traced  # noqa: F401
 from envs import host  # noqa: F401  (names only: gymnasium is imported when a host env is built)
 
 # name -> "module:factory". A factory takes keyword options and returns an env with
@@ -67,7 +67,9 @@ def make_task(name: str, **kwargs):
             raise ValueError(f"{unknown[0]}: unknown option of task {name!r}; allowed: {', '.join(params)}")
     if "episode_length" in kwargs:
         check_episode_length(kwargs["episode_length"])
-    return build(**kwargs)
+    task = build(**kwargs)
+    # MJX tasks: traced once per process, whatever number of programs step them (envs.Traced)
+    return Traced(task) if module == "envs.mujoco" else task
 
 
 def make(name: str, episode_length: int | None = None, **kwargs):

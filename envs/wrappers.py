@@ -33,6 +33,26 @@ class Wrapper:
         return self.env.step(state, action)
 
 
+class Traced(Wrapper):
+    """`reset` and `step` of `env` as nested jits, so that JAX traces each once per process (for one
+    argument shape) however many programs and call sites use them: a training run's init, segment
+    and drain, the auto-reset inside a step, the evaluation's resets. What is traced again at
+    each further site is only the batching (vmap) of the cached jaxpr. It matters for MJX tasks,
+    whose Python tracing takes seconds per call site (`envs.make` puts it around them); XLA inlines
+    the nested calls, so the compiled programs are the same."""
+
+    def __init__(self, env):
+        super().__init__(env)
+        self._reset = jax.jit(env.reset)
+        self._step = jax.jit(env.step)
+
+    def reset(self, key):
+        return self._reset(key)
+
+    def step(self, state, action):
+        return self._step(state, action)
+
+
 class TimeLimit(Wrapper):
     """Ends episodes after `episode_length` steps. `info["truncation"]` marks time-limit-only ends."""
 

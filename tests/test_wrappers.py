@@ -302,3 +302,43 @@ def test_a_task_that_leaves_done_alone_ends_only_at_the_time_limit(starts):
     assert truncs == dones
     np.testing.assert_array_equal(np.asarray(s.info["final_obs"]), [3.0])  # three moves of +1
     np.testing.assert_array_equal(np.asarray(s.obs), [0.0])  # the restart
+
+
+def test_traced_traces_each_function_once_for_every_program_and_batch():
+    """envs.Traced (around every MJX task): reset and step run their Python once per argument shape
+    in a process, whatever number of programs, call sites and vmap batch sizes use them, and give
+    the results of the unwrapped task."""
+    calls = {"reset": 0, "step": 0}
+
+    class Counting(FourGoals):
+        def reset(self, key):
+            calls["reset"] += 1
+            return super().reset(key)
+
+        def step(self, state, action):
+            calls["step"] += 1
+            return super().step(state, action)
+
+    plain = AutoReset(TimeLimit(FourGoals(), 3))
+    traced = AutoReset(TimeLimit(envs.Traced(Counting()), 3))
+    assert isinstance(traced.unwrapped, Counting)
+
+    def program(env, n):
+        def run(key):
+            s = jax.vmap(env.reset)(jax.random.split(key, n))
+            s = jax.lax.scan(lambda s, _: (jax.vmap(env.step)(s, jnp.full((n, 2), 0.3)), None), s, None, length=4)[0]
+            return s.obs, s.done, s.info["final_obs"]
+        return jax.jit(run)
+
+    for n in (2, 5):  # two programs, two batch sizes; the auto-reset inside step calls reset too
+        got = program(traced, n)(jax.random.PRNGKey(n))
+        want = program(plain, n)(jax.random.PRNGKey(n))
+        for a, b in zip(got, want):
+            np.testing.assert_array_equal(a, b)
+    assert calls == {"reset": 1, "step": 1}
+
+
+def test_mjx_tasks_are_traced_and_toy_tasks_are_not():
+    assert isinstance(envs.make_task("hopper"), envs.Traced)
+    assert envs.make("hopper").unwrapped.name == "hopper"
+    assert not isinstance(envs.make_task("four_goals"), envs.Traced)

@@ -89,7 +89,7 @@ def brax_env(task: str):
     """The Brax MJX environment our task `task` wraps (the same object our trainer steps)."""
     import envs
 
-    return envs.make_task(task).env
+    return envs.make_task(task).unwrapped.env
 
 
 def train_seed(cfg: dict, seed: int, on_eval=None, environment=None) -> list[dict]:
