@@ -617,4 +617,6 @@ def policy_param_count(config, obs_size: int, act_size: int) -> int:
     obs_size = _checks.check_int(obs_size, "obs_size", 1)
     act_size = _checks.check_int(act_size, "act_size", 1)
     cfg = Config.from_dict(config) if isinstance(config, dict) else config
-    return count_params(make_policy(cfg, act_size).init(jax.random.PRNGKey(0), obs_size))
+    # shapes only: eval_shape traces the init and runs nothing
+    policy = make_policy(cfg, act_size)
+    return count_params(jax.eval_shape(lambda key: policy.init(key, obs_size), jax.random.PRNGKey(0)))

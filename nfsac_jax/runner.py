@@ -542,7 +542,8 @@ def load_all(run_dir: str):
     cfg = _run_config(run_dir)
     # a host task's policy is built from the task's sizes; its rollouts need the host runner
     program = Program(cfg, env=host_envs.spec(cfg.env, cfg.episode_length) if host_envs.is_host(cfg.env) else None)
-    template = jax.vmap(lambda k: program.policy.init(k, program.obs_size))(sweep_lib.agent_keys(cfg))
+    # shapes only (eval_shape: traced, never run): run eagerly under vmap the init took seconds
+    template = jax.eval_shape(jax.vmap(lambda k: program.policy.init(k, program.obs_size)), sweep_lib.agent_keys(cfg))
     with open(os.path.join(os.fspath(run_dir), "policy.msgpack"), "rb") as f:
         data = f.read()
     mismatch = None

@@ -24,7 +24,7 @@ def gaussian_counterpart_params(cfg: dict, obs_size: int, act_size: int) -> int:
     (16 for the toy tasks), conditional scale."""
     hidden = (16, 16) if cfg["env"] in ("four_goals", "pitfall") else (256, 256)
     pol = Policy(act_size, hidden, "conditional", ())
-    return analysis.count_params(pol.init(jax.random.PRNGKey(0), obs_size))
+    return analysis.count_params(jax.eval_shape(lambda key: pol.init(key, obs_size), jax.random.PRNGKey(0)))  # shapes only
 
 
 def rollout_states(agent, key, n_states: int, episodes: int = 16):
