@@ -59,7 +59,8 @@ def make_task(name: str, **kwargs):
     """The task itself, without the time limit. Unknown options raise ValueError naming them."""
     check_name(name)
     module, factory = _TASKS[name].split(":")
-    build = getattr(importlib.import_module(module), factory)
+    family = importlib.import_module(module)
+    build = getattr(family, factory)
     params = inspect.signature(build).parameters
     if not any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
         unknown = sorted(set(kwargs) - set(params))
@@ -68,8 +69,8 @@ def make_task(name: str, **kwargs):
     if "episode_length" in kwargs:
         check_episode_length(kwargs["episode_length"])
     task = build(**kwargs)
-    # MJX tasks: traced once per process, whatever number of programs step them (envs.Traced)
-    return Traced(task) if module == "envs.mujoco" else task
+    # a family whose tasks are dear to trace (MJX) asks for envs.Traced: traced once per process
+    return Traced(task) if getattr(family, "TRACE_ONCE", False) else task
 
 
 def make(name: str, episode_length: int | None = None, **kwargs):

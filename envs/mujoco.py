@@ -42,6 +42,9 @@ from brax.io import mjcf
 from mujoco import mjx
 
 EPISODE_LENGTH = 1000
+# envs.make_task wraps every task of this module in envs.Traced: an MJX step or reset takes seconds
+# to trace, and a training run calls them from several programs and sites
+TRACE_ONCE = True
 
 
 # --------------------------------------------------------------------------------------------------

@@ -16,15 +16,14 @@ import jax
 import numpy as np
 
 from nfsac_jax import analysis
-from nfsac_jax.policy import Policy
 
 
 def gaussian_counterpart_params(cfg: dict, obs_size: int, act_size: int) -> int:
     """Policy parameters of the paper's Gaussian SAC at this task: 2 hidden layers of 256
     (16 for the toy tasks), conditional scale."""
     hidden = (16, 16) if cfg["env"] in ("four_goals", "pitfall") else (256, 256)
-    pol = Policy(act_size, hidden, "conditional", ())
-    return analysis.count_params(jax.eval_shape(lambda key: pol.init(key, obs_size), jax.random.PRNGKey(0)))  # shapes only
+    return analysis.policy_param_count(dict(env=cfg["env"], policy="gaussian", flows=0, base="conditional",
+                                            hidden=hidden), obs_size, act_size)
 
 
 def rollout_states(agent, key, n_states: int, episodes: int = 16):
