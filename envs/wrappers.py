@@ -150,6 +150,19 @@ class AutoReset(Wrapper):
         info["reset_key"] = key
         return state.replace(info=info)
 
+    def step_no_restart(self, state, action):
+        """The wrapped env's step alone, for episodes that are masked once they end (the evaluations
+        a run finishes at its end): no restart is computed (on MJX tasks with starts="fresh", one
+        forward pass fewer per step, and one fewer in the compiled program), and this wrapper's info
+        entries are carried as they are, so the state keeps its structure. An ended episode goes on
+        stepping from its last state, so read its steps through `done`, not through the state."""
+        nstate = self.env.step(_cleared(state), action)
+        info = dict(nstate.info)
+        for name in _OWN:
+            if name in state.info:
+                info[name] = state.info[name]
+        return nstate.replace(info=info)
+
     def step(self, state, action):
         if self.starts == "cached":
             key, start = state.info["reset_key"], state.info["next_start"]

@@ -194,7 +194,7 @@ class Program:
             target = {"v": params["v"]}
         else:
             target = {"q": params["q"]}
-        env_state = jax.vmap(self.train_env.reset)(jax.random.split(k_env, cfg.num_envs))
+        env_state, evals = self._init_envs(k_env, params["policy"])
         return TrainState(
             params=params,
             target=target,
@@ -206,7 +206,7 @@ class Program:
             updates=jnp.zeros((), jnp.int32),
             ep_return=jnp.zeros((cfg.num_envs,), jnp.float32),
             nonfinite=jnp.full((len(WATCHED),), -1, jnp.int32),
-            evals=self._init_cohorts(k_env, params["policy"]) if cfg.eval_mode == "overlap" else None,
+            evals=evals,
         )
 
     @property
@@ -214,11 +214,22 @@ class Program:
         """Cohorts in flight with eval_mode overlap: enough segments to hold a whole episode."""
         return -(-self.eval_env.episode_length // self.cfg.iters_per_segment)
 
-    def _init_cohorts(self, key, policy_params) -> EvalCohorts:
+    def _init_envs(self, key, policy_params):
+        """(training env states [num_envs]: `train_env.reset` of split(key, num_envs), EvalCohorts
+        or None). With eval_mode overlap the cohorts start empty: no cohort is started before the
+        first segment ends, so their episodes hold copies of the training envs' states, only there
+        to be stepped (masked) in the batched step until `_rotate_cohorts` resets them. The init
+        program thus holds one env reset (on MJX tasks a forward pass, seconds of compile) instead
+        of a second one for states that are never read."""
+        n = self.cfg.num_envs
+        env_state = jax.vmap(self.train_env.reset)(jax.random.split(key, n))
+        if self.cfg.eval_mode != "overlap":
+            return env_state, None
         c, e = self.eval_cohorts, self.cfg.eval_episodes
-        keys = jax.random.split(jax.random.fold_in(key, 1), c * e).reshape(c, e, -1)
-        return EvalCohorts(
-            env_state=jax.vmap(jax.vmap(self._eval_reset))(keys),
+        pick = jnp.arange(c * e) % n
+        placeholders = jax.tree_util.tree_map(lambda x: x[pick].reshape((c, e) + x.shape[1:]), env_state)
+        return env_state, EvalCohorts(
+            env_state=placeholders,
             policy=jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (c,) + x.shape), policy_params),
             ret=jnp.zeros((c, e), jnp.float32),
             alive=jnp.zeros((c, e), bool),
@@ -416,7 +427,8 @@ class Program:
         def step(carry):
             t, ev = carry
             a = jax.vmap(self.policy.deterministic_action)(ev.policy, ev.env_state.obs)
-            stepped = jax.vmap(jax.vmap(self.train_env.step))(ev.env_state, a)
+            # no restarts: an episode is masked once it ends, and the state is discarded after
+            stepped = jax.vmap(jax.vmap(self.train_env.step_no_restart))(ev.env_state, a)
             return t + 1, self._cohort_step_done(ev, stepped)
 
         _, evals = jax.lax.while_loop(running, step, (jnp.zeros((), jnp.int32), evals))

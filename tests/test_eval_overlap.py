@@ -92,3 +92,27 @@ def test_overlap_resumes_exactly(tmp_path, both, train_resets):
 def test_unknown_eval_mode_is_rejected():
     with pytest.raises(ConfigError, match="eval_mode"):
         validate(dataclasses.replace(cfg(), eval_mode="sometimes"))
+
+
+
+def test_init_resets_the_training_envs_only_and_starts_no_cohort():
+    # the cohorts start empty (nothing is evaluated before the first segment ends): their episodes
+    # are copies of training env states, not resets of their own, and are masked until rotated in
+    import jax
+
+    from envs.toy import FourGoals
+    from envs.wrappers import TimeLimit
+    from nfsac_jax.trainer import Program
+
+    c = cfg(eval_mode="overlap", num_envs=2)
+    prog = Program(c, env=TimeLimit(FourGoals(start_noise=0.1), 20))  # random starts
+    key, policy = jax.random.PRNGKey(5), {"w": np.zeros(2, np.float32)}
+    train, evals = jax.jit(prog._init_envs)(key, policy)
+    want = jax.jit(jax.vmap(prog.train_env.reset))(jax.random.split(key, 2))
+    for x, y in zip(jax.tree_util.tree_leaves(train), jax.tree_util.tree_leaves(want), strict=True):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    assert prog.eval_cohorts == 4 and evals.ret.shape == (4, 3) and evals.policy["w"].shape == (4, 2)
+    assert not np.asarray(evals.alive).any() and (np.asarray(evals.started) == -1).all()
+    obs = np.asarray(evals.env_state.obs).reshape(-1, 2)
+    np.testing.assert_array_equal(obs, np.asarray(train.obs)[np.arange(12) % 2])
+    assert not np.array_equal(obs[0], obs[1])

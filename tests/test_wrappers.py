@@ -342,3 +342,30 @@ def test_mjx_tasks_are_traced_and_toy_tasks_are_not():
     assert isinstance(envs.make_task("hopper"), envs.Traced)
     assert envs.make("hopper").unwrapped.name == "hopper"
     assert not isinstance(envs.make_task("four_goals"), envs.Traced)
+
+
+@pytest.mark.parametrize("starts", ["fresh", "cached"])
+def test_step_no_restart_is_the_step_until_the_end_and_never_restarts(starts):
+    # pitfall: walking left enters the pit (a termination) at step 4
+    env = AutoReset(envs.make("pitfall"), starts=starts)
+    step, plain = jax.jit(env.step), jax.jit(env.step_no_restart)
+    s = a = env.reset(jax.random.PRNGKey(0))
+    for t in range(1, 5):
+        s, a = step(s, LEFT), plain(a, LEFT)
+        assert jax.tree_util.tree_structure(a) == jax.tree_util.tree_structure(s)  # one while-loop carry
+        assert float(a.reward) == float(s.reward) and float(a.done) == float(s.done), t
+        if t < 4:  # a live step: the same state in every leaf but final_obs (kept as it was)
+            for x, y in zip(jax.tree_util.tree_leaves(a.replace(info={})), jax.tree_util.tree_leaves(s.replace(info={}))):
+                np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+            np.testing.assert_array_equal(np.asarray(a.info["steps"]), np.asarray(s.info["steps"]))
+    assert float(a.done) == 1.0 and float(a.reward) == env.pit_reward
+    # the step that ended the episode stays where it ended: no restart (AutoReset's step restarted)
+    np.testing.assert_allclose(np.asarray(a.obs), [2.5, 0.0], atol=1e-6)
+    np.testing.assert_allclose(np.asarray(s.obs), [4.5, 0.0])
+    assert int(a.info["steps"]) == 4 and int(s.info["steps"]) == 0
+    # this wrapper's own entries are carried unchanged
+    first = env.reset(jax.random.PRNGKey(0))
+    for name in ("reset_key", "final_obs") + (("next_start",) if starts == "cached" else ()):
+        for x, y in zip(jax.tree_util.tree_leaves(a.info[name]), jax.tree_util.tree_leaves(first.info[name])):
+            np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
