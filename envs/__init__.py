@@ -8,11 +8,12 @@ from __future__ import annotations
 
 import importlib
 import inspect
-import os
 
-# MuJoCo picks its OpenGL backend when it is first imported: off-screen EGL unless the user chose one
-# (MUJOCO_GL=glfw with a display, osmesa), so `nfsac render` works on machines without a display.
-os.environ.setdefault("MUJOCO_GL", "egl")
+from envs._gl import default_mujoco_gl
+
+# MuJoCo picks its OpenGL backend when it is first imported: off-screen EGL where the machine has it,
+# unless the user chose one (MUJOCO_GL=glfw with a display, osmesa)
+default_mujoco_gl()
 
 from envs.base import Env, State  # noqa: F401
 from envs.wrappers import AutoReset, TimeLimit, Traced  # noqa: F401

@@ -6,11 +6,11 @@
 """
 from __future__ import annotations
 
-import os
+from envs._gl import default_mujoco_gl
 
-# MuJoCo picks its OpenGL backend when it is first imported: off-screen EGL unless the user chose one
-# (MUJOCO_GL=glfw with a display, osmesa), so `nfsac render` works on machines without a display.
-os.environ.setdefault("MUJOCO_GL", "egl")
+# MuJoCo picks its OpenGL backend when it is first imported: off-screen EGL where the machine has it,
+# unless the user chose one (MUJOCO_GL=glfw with a display, osmesa)
+default_mujoco_gl()
 
 __version__ = "0.1.0"
 

@@ -79,7 +79,9 @@ def _label(frame: np.ndarray, text: str) -> np.ndarray:
 
 def mujoco_frames(task, states, rewards, size, episode: int) -> list[np.ndarray]:
     """Frames of an MJX task's episode from MuJoCo's renderer, a camera tracking the root body."""
-    os.environ.setdefault("MUJOCO_GL", "egl")
+    from envs._gl import default_mujoco_gl
+
+    default_mujoco_gl()
     import mujoco
 
     model = task.sys.mj_model

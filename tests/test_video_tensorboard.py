@@ -117,3 +117,15 @@ def test_train_tensorboard_flag_writes_the_csv_values(tmp_path):
     got = read_scalars(os.path.join(out, "tensorboard", "seed_0"))
     assert got["eval_return"] == [(int(r["eval_env_steps"]), pytest.approx(r["eval_return"])) for r in rows]
     assert got["q_loss"] == [(int(r["env_steps"]), pytest.approx(r["q_loss"])) for r in rows]
+
+
+def test_mujoco_gl_defaults_to_egl_only_where_the_machine_has_it(monkeypatch):
+    # MUJOCO_GL=egl without libEGL made `import mujoco` fail (PyOpenGL's AttributeError), and with it
+    # every MJX task: the GPU machines lent here have no libEGL
+    from envs._gl import default_mujoco_gl
+
+    monkeypatch.delenv("MUJOCO_GL", raising=False)
+    assert default_mujoco_gl(find_library=lambda name: None) is None and "MUJOCO_GL" not in os.environ
+    assert default_mujoco_gl(find_library=lambda name: "libEGL.so.1") == "egl"
+    monkeypatch.setenv("MUJOCO_GL", "osmesa")  # the user's choice stays
+    assert default_mujoco_gl(find_library=lambda name: "libEGL.so.1") == "osmesa"
