@@ -26,6 +26,9 @@
 #                   brax-sac --quiet --task hopper --seeds 1 --first-seed 0 --out /tmp/runs/brax/hopper-brax_sac-gpu-s0
 #                   (the same for --first-seed 1, 2)" bash job.sh par 570
 #                 then, here: nfsac brax-sac --merge S0 S1 S2 --out runs/mujoco/hopper-brax_sac-gpu
+#                 Measured 2026-12-17 (one H100, hopper-sacnf-gpu alone): 1,672 env steps/s per seed,
+#                 ~11 min for the 5-seed 1M-step run, longer than one call: follow `par` at once with
+#                 `monitor 560` calls on the warm machine until the runs are done (runs.tgz each time)
 #                 The host-runner measurement (issue 22; wheels: add gymnasium==1.3.0
 #                 farama-notifications==0.0.4 to wheels.sh), as its own PAR line:
 #                   bench host --seeds 5 --steps 1500 --warmup 300 --presets gym_hopper-sacnf-paper,gym_hopper-sac-paper
