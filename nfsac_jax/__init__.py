@@ -6,11 +6,8 @@
 """
 from __future__ import annotations
 
-from envs._gl import default_mujoco_gl
-
-# MuJoCo picks its OpenGL backend when it is first imported: off-screen EGL where the machine has it,
-# unless the user chose one (MUJOCO_GL=glfw with a display, osmesa)
-default_mujoco_gl()
+# importing envs chooses MuJoCo's OpenGL backend before anything imports MuJoCo (envs._gl)
+import envs  # noqa: F401
 
 __version__ = "0.1.0"
 

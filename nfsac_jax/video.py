@@ -79,10 +79,7 @@ def _label(frame: np.ndarray, text: str) -> np.ndarray:
 
 def mujoco_frames(task, states, rewards, size, episode: int) -> list[np.ndarray]:
     """Frames of an MJX task's episode from MuJoCo's renderer, a camera tracking the root body."""
-    from envs._gl import default_mujoco_gl
-
-    default_mujoco_gl()
-    import mujoco
+    import mujoco  # (its OpenGL backend was chosen when envs was imported: envs._gl)
 
     model = task.sys.mj_model
     data = mujoco.MjData(model)

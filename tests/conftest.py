@@ -57,6 +57,10 @@ def cache_lookups():
     program is cached (no minimum compile time). Skips when the session runs without the cache."""
     if not jax.config.jax_compilation_cache_dir:
         pytest.skip("the session's persistent compilation cache is off (NFSAC_TEST_XLA_CACHE=off)")
+    # JAX's in-memory caches hold the programs of earlier tests in this process, some of which took
+    # under the minimum compile time and never reached the persistent cache: cleared, every program
+    # the test uses is compiled (and cached) within it, whatever ran before in this worker
+    jax.clear_caches()
     events: list = []
     listener = lambda event, **kw: events.append(event) if event.startswith("/jax/compilation_cache/") else None  # noqa: E731
     before = jax.config.jax_persistent_cache_min_compile_time_secs

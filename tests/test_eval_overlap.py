@@ -94,7 +94,6 @@ def test_unknown_eval_mode_is_rejected():
         validate(dataclasses.replace(cfg(), eval_mode="sometimes"))
 
 
-
 def test_init_resets_the_training_envs_only_and_starts_no_cohort():
     # the cohorts start empty (nothing is evaluated before the first segment ends): their episodes
     # are copies of training env states, not resets of their own, and are masked until rotated in

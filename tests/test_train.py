@@ -100,10 +100,7 @@ def test_gaussian_v_critic_td3_and_autotune_run():
             assert float(m["alpha"][0, -1]) != pytest.approx(cfg.alpha)
 
 
-def test_resume_equals_uninterrupted_run(tmp_path, cache_lookups, compiles, caplog):
-    import logging
-    import re
-
+def test_resume_equals_uninterrupted_run(tmp_path, cache_lookups, compiles):
     from nfsac_jax.runner import forget_compiled
 
     cfg_full = tiny(steps=300, out=str(tmp_path / "full"))
@@ -116,18 +113,11 @@ def test_resume_equals_uninterrupted_run(tmp_path, cache_lookups, compiles, capl
     assert not [e for e in compiles if e.endswith(("jaxpr_trace_duration", "backend_compile_duration"))], compiles
     forget_compiled()  # as a new process: traced again, compiled from XLA's persistent cache
     cache_lookups()
-    caplog.set_level(logging.DEBUG, logger="jax._src.compiler")  # its cache messages name the programs
     run(tiny(steps=300, out=part), resume=True, progress=False)  # 200 -> 300
     # the restored state reaches the programs with the shardings of a fresh run's state, so a
-    # resume compiles nothing new (it once compiled the segment again: P('agents') vs jit's P()).
-    # (A one-op eager program, e.g. a dtype conversion, may still be compiled for the first time in
-    # this process, depending on what earlier tests ran: not a program of the run.)
+    # resume compiles nothing new (it once compiled the segment again: P('agents') vs jit's P())
     lookups = cache_lookups()
-    assert "/jax/compilation_cache/cache_hits" in lookups
-    named = lambda pattern: {m.group(1) for r in caplog.records for m in [re.search(pattern, r.getMessage())] if m}
-    hits, misses = named(r"cache hit for '([^']+)'"), named(r"CACHE MISS for '([^']+)'")
-    assert "jit_segment" in hits, hits
-    assert not misses & {"jit_init", "jit_segment", "jit_drain", "jit_evaluate"}, misses
+    assert "/jax/compilation_cache/cache_hits" in lookups and "/jax/compilation_cache/cache_misses" not in lookups
     cols = lambda path: [{k: v for k, v in r.items() if k != "wall_s"}
                          for r in __import__("csv").DictReader(open(os.path.join(path, "metrics.csv")))]
     assert cols(part) == cols(str(tmp_path / "full"))

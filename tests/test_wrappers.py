@@ -368,4 +368,3 @@ def test_step_no_restart_is_the_step_until_the_end_and_never_restarts(starts):
     for name in ("reset_key", "final_obs") + (("next_start",) if starts == "cached" else ()):
         for x, y in zip(jax.tree_util.tree_leaves(a.info[name]), jax.tree_util.tree_leaves(first.info[name])):
             np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
-
