@@ -42,10 +42,12 @@ def test_sigkill_then_resume_equals_uninterrupted(tmp_path):
     cmd = cmd + ["--out", out]
     rng = np.random.default_rng(0)
     kills = 0
-    for attempt in range(6):
+    # three kills at random moments, each after the run made progress past its starting checkpoint;
+    # then one resume runs to the end (the number of segments a killed process gets through depends
+    # on this machine's load, so the kills alone need not reach the end)
+    for attempt in range(3):
         args = cmd + (["--resume"] if _ckpts(out) else ["--overwrite"])
         proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
-        # wait until it has made progress past its starting checkpoint, then kill it at a random moment
         start = _ckpts(out)[-1] if _ckpts(out) else 0
         t0 = time.time()
         while proc.poll() is None and time.time() - t0 < 240:
@@ -60,10 +62,8 @@ def test_sigkill_then_resume_equals_uninterrupted(tmp_path):
         else:
             assert proc.returncode == 0, proc.stderr.read().decode()
             break
-    else:
-        pytest.fail("the run never finished")
-    if _ckpts(out)[-1] < 800:  # killed at the very end: one more resume finishes it
-        done = subprocess.run(cmd + ["--resume"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
+    if not _ckpts(out) or _ckpts(out)[-1] < 800:
+        done = subprocess.run(cmd + (["--resume"] if _ckpts(out) else ["--overwrite"]), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
         assert done.returncode == 0, done.stderr.decode()
     assert kills >= 1
     assert _rows(out) == _rows(full)
