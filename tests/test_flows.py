@@ -37,6 +37,23 @@ def test_public_api():
     assert isinstance(flows.make_chain(["radial", "planar"], cp), distrax.Bijector)
 
 
+def test_each_kind_hands_its_pure_functions_to_the_base_class():
+    from nfsac_jax.flows import _common, iaf, planar, radial
+
+    mods = {"radial": radial, "planar": planar, "iaf": iaf}
+    assert set(_common._PURE) == set(flows.KINDS)
+    for kind, mod in mods.items():
+        assert _common._PURE[kind] == (mod.forward, mod.inverse)
+        params = flows.init(kind, KEY, 3)
+        x = jax.random.normal(KEY, (4, 3))
+        y, ld = flows.make(kind, params).forward_and_log_det(x)
+        y2, ld2 = mod.forward(params, x)
+        np.testing.assert_array_equal(np.asarray(y), np.asarray(y2))
+        np.testing.assert_array_equal(np.asarray(ld), np.asarray(ld2))
+    with pytest.raises(ValueError, match="kind: unknown flow 'sylvester'; allowed: radial, planar, iaf"):
+        _common.register("sylvester", radial.forward, radial.inverse)
+
+
 @pytest.mark.parametrize("kind,dim", CASES)
 def test_init_near_identity_not_zero(kind, dim):
     p = flows.init(kind, KEY, dim)

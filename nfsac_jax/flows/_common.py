@@ -16,6 +16,15 @@ from nfsac_jax import _checks
 
 KINDS = ("radial", "planar", "iaf")
 
+# kind -> (forward, inverse): each kind's module hands its pure functions over when it is imported
+# (`register`), so the base class finds them without importing the kinds (which import this module)
+_PURE: dict[str, tuple[Callable, Callable]] = {}
+
+
+def register(kind: str, forward: Callable, inverse: Callable) -> None:
+    """Make `kind`'s pure (forward, inverse) pair the one FlowBijector(kind, ...) calls."""
+    _PURE[check_kind(kind)] = (forward, inverse)
+
 
 def check_kind(kind: Any) -> str:
     if not isinstance(kind, str) or kind not in KINDS:
@@ -145,8 +154,7 @@ class FlowBijector(distrax.Bijector):
         return f"{self._kind.capitalize()}Flow"
 
     def _fns(self) -> tuple[Callable, Callable]:
-        from . import _registry  # late import: the registry imports the kind modules
-        return _registry.PURE[self._kind]
+        return _PURE[self._kind]
 
     def _kwargs(self) -> dict:
         kw = dict(self._static)

@@ -28,7 +28,7 @@ import numpy as np
 from nfsac_jax import _checks
 
 from ._common import (check_dim, check_init_args, check_input, check_options, check_param_keys, check_param_values,
-                      float_dtype, shape_of, FlowBijector)
+                      float_dtype, shape_of, FlowBijector, register)
 
 KIND = "iaf"
 INIT_OPTIONS = ("hidden", "cond_dim", "logit_bias", "scale", "dtype")
@@ -253,3 +253,6 @@ def make(params, *, context=None, order=None) -> FlowBijector:
 
 def check_init_options(options) -> None:
     check_options(KIND, options, INIT_OPTIONS)
+
+
+register(KIND, forward, inverse)

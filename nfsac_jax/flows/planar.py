@@ -20,7 +20,7 @@ import jax.numpy as jnp
 from nfsac_jax import _checks
 
 from ._common import (check_dim, check_init_args, check_input, check_options, check_param_keys, check_param_shape,
-                      check_param_values, float_dtype, safe_log, shape_of, tiny, FlowBijector)
+                      check_param_values, float_dtype, safe_log, shape_of, tiny, FlowBijector, register)
 
 KIND = "planar"
 KEYS = ("w", "u", "b")
@@ -155,3 +155,6 @@ def make(params) -> FlowBijector:
 
 def check_init_options(options) -> None:
     check_options(KIND, options, INIT_OPTIONS)
+
+
+register(KIND, forward, inverse)

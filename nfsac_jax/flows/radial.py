@@ -16,7 +16,7 @@ import jax
 import jax.numpy as jnp
 
 from ._common import (check_dim, check_init_args, check_input, check_options, check_param_keys, check_param_shape,
-                      check_param_values, float_dtype, safe_log, safe_norm, shape_of, tiny, FlowBijector)
+                      check_param_values, float_dtype, safe_log, safe_norm, shape_of, tiny, FlowBijector, register)
 
 KIND = "radial"
 KEYS = ("z0", "alpha_raw", "beta_raw")
@@ -116,3 +116,6 @@ def make(params) -> FlowBijector:
 
 def check_init_options(options) -> None:
     check_options(KIND, options, INIT_OPTIONS)
+
+
+register(KIND, forward, inverse)
