@@ -230,7 +230,7 @@ def test_pitfall_with_time_limit_and_no_pit_termination():
 
 # ----------------------------------------------------------------------------- figures
 def test_render_writes_pngs(tmp_path):
-    from envs.render import four_goals_figure, render_reward_map
+    from nfsac_jax.plots import four_goals_figure, render_reward_map
 
     pf = Pitfall()
     actions = np.zeros((pf.episode_length, 2))
