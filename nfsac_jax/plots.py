@@ -14,7 +14,7 @@ import csv
 import json
 import os
 from collections import defaultdict
-from typing import Optional, Sequence
+from typing import Optional
 
 import jax
 import matplotlib
