@@ -66,14 +66,16 @@ def _draw_trajectories(ax, trajs: list[np.ndarray], start: Optional[np.ndarray],
         ax.plot(t[-1, 0], t[-1, 1], "o", color=colour, ms=4, mec="k", mew=0.5)
 
 
+def _reward_grid(env, res: int):
+    """(x grid, y grid, reward) on a res x res grid over the task's extent."""
+    x0, x1, y0, y1 = _extent(env)
+    gx, gy = np.meshgrid(np.linspace(x0, x1, res), np.linspace(y0, y1, res))
+    return gx, gy, np.asarray(env.reward_map(np.stack([gx, gy], axis=-1).astype(np.float32)))
+
+
 def _pitfall_panel(env, ax):
     x0, x1, y0, y1 = _extent(env)
-    res = 400
-    xs = np.linspace(x0, x1, res)
-    ys = np.linspace(y0, y1, res)
-    gx, gy = np.meshgrid(xs, ys)
-    grid = np.stack([gx, gy], axis=-1).astype(np.float32)
-    rmap = np.asarray(env.reward_map(grid))
+    gx, gy, rmap = _reward_grid(env, 400)
     # Discrete colours per region: pit, neutral, strip, goal (the values themselves are in the legend).
     levels = sorted({float(env.pit_reward), 0.0, float(env.strip_reward), float(env.goal_reward)})
     index = np.argmin(np.abs(rmap[..., None] - np.asarray(levels, np.float32)), axis=-1)
@@ -96,12 +98,7 @@ def _pitfall_panel(env, ax):
 
 def _four_goals_panel(env, ax):
     x0, x1, y0, y1 = _extent(env)
-    res = 300
-    xs = np.linspace(x0, x1, res)
-    ys = np.linspace(y0, y1, res)
-    gx, gy = np.meshgrid(xs, ys)
-    grid = np.stack([gx, gy], axis=-1).astype(np.float32)
-    rmap = np.asarray(env.reward_map(grid))
+    gx, gy, rmap = _reward_grid(env, 300)
     cf = ax.contourf(gx, gy, rmap, levels=20, cmap="viridis")
     ax.contour(gx, gy, rmap, levels=10, colors="k", linewidths=0.4, alpha=0.5)
     plt.colorbar(cf, ax=ax, fraction=0.046, pad=0.04, label="reward")

@@ -26,10 +26,7 @@ pytestmark = pytest.mark.mjx
 
 B, T = 2, 3          # envs; the steps the task tests read
 T_RUN, LENGTH = 9, 4  # steps the probe runs; the time limit (ends at 4, 8; after a termination at 1: 5, 9)
-# the restart modes: cached starts (a restart takes a start drawn at reset: no second reset inside the
-# step's program, ~8 s less trace and compile per humanoid here) on hopper and the three humanoids
-# without a flag; fresh (training's default) on the other six, the two flag runs among them
-STARTS = {"hopper": "cached", "humanoid": "cached", "sparse_humanoid": "cached", "humanoid_rllab": "cached"}
+STARTS = {"hopper": "cached"}  # the restart modes: cached starts on hopper, fresh elsewhere
 REFERENCE = ("hopper",)  # the stored final observation also checked against the time-limited task alone
 SIZES = {  # task: (observation_size, action_size)
     "ant": (27, 8),

@@ -62,10 +62,10 @@ def test_sigkill_then_resume_equals_uninterrupted(tmp_path):
         else:
             assert proc.returncode == 0, proc.stderr.read().decode()
             break
-    if not _ckpts(out) or _ckpts(out)[-1] < 800:
-        done = subprocess.run(cmd + (["--resume"] if _ckpts(out) else ["--overwrite"]), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
+    assert kills >= 1 and _ckpts(out), "no run was killed after writing a checkpoint"
+    if _ckpts(out)[-1] < 800:
+        done = subprocess.run(cmd + ["--resume"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
         assert done.returncode == 0, done.stderr.decode()
-    assert kills >= 1
     assert _rows(out) == _rows(full)
     # no temporary checkpoint folder is ever taken for a finished one
     assert all(x.isdigit() or x.startswith(".") or "tmp" in x for x in os.listdir(os.path.join(out, "checkpoints")))
