@@ -64,8 +64,14 @@ def test_each_sweep_point_is_the_plain_run_with_that_value(pure):
     _, plain, swept = pure
     for i, _ in enumerate(ALPHAS):
         for name in plain[i]:
-            # exact: vmapping 4 agents instead of 2 reorders nothing on the CPU
-            np.testing.assert_array_equal(swept[name][2 * i:2 * i + 2], plain[i][name], err_msg=name)
+            got, want = swept[name][2 * i:2 * i + 2], plain[i][name]
+            if name.startswith("eval_return"):  # the mean and std of the returns
+                # a sum of rewards over an episode, batched over 4 agents here and 2 there: XLA's CPU
+                # loops take vector or scalar paths by batch size, which moves its last bit (seen: 1
+                # ulp in 1 of 4 returns, 2026-12-17), while the training itself stays bit for bit
+                np.testing.assert_array_max_ulp(got, want, maxulp=4)
+            else:  # exact: vmapping 4 agents instead of 2 reorders nothing in training
+                np.testing.assert_array_equal(got, want, err_msg=name)
     # the settings really differ, and each used its own alpha
     assert not np.array_equal(swept["q_loss"][:2], swept["q_loss"][2:])
     np.testing.assert_allclose(swept["alpha"][:, -1], np.repeat(np.float32(ALPHAS), 2))
