@@ -56,8 +56,13 @@ test: $(STAMP)
 	if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests" >&2; exit 1; fi; exit $$rc
 
 # Everything but the tests marked slow (learning runs) or mjx (MJX compiles): for use while working.
+# Its compiled programs persist between runs in TEST_CACHE (JAX's cache, keyed by the program, the
+# compile options and the jaxlib version), so a rerun compiles only what changed; `make test` (and
+# CI) always starts from an empty one. TEST_CACHE=off: none; `make clean` empties it.
+TEST_CACHE ?= .cache/xla-test-fast
 test-fast: $(STAMP)
-	@$(BIN)/python -m pytest -q $(XDIST) -m "not slow and not mjx" $(PYTEST_ARGS) tests; rc=$$?; \
+	@$(if $(filter off,$(TEST_CACHE)),,mkdir -p $(TEST_CACHE) &&) NFSAC_TEST_XLA_CACHE=$(if $(filter off,$(TEST_CACHE)),off,$(abspath $(TEST_CACHE))) \
+	$(BIN)/python -m pytest -q $(XDIST) -m "not slow and not mjx" $(PYTEST_ARGS) tests; rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "make test-fast: pytest collected no tests" >&2; exit 1; fi; exit $$rc
 
 # The README's main command: SAC-NF and SAC side by side (two processes, one per core); two
@@ -166,5 +171,5 @@ bench-update: $(STAMP)
 	$(BIN)/nfsac bench update
 
 clean:
-	rm -rf $(VENV) .pytest_cache .hypothesis build *.egg-info
+	rm -rf $(VENV) .pytest_cache .hypothesis build *.egg-info .cache/xla-test-fast
 	find . -name __pycache__ -type d -prune -exec rm -rf {} +

@@ -5,7 +5,9 @@ xdist workers of that session and by the subprocesses the tests start), removed 
 tests build the same program again (a resumed run compiles the segment of the run it resumes, the
 CLI tests train the same tiny preset, ...); within a session each such program compiles once. Nothing
 survives the session, so every `make test` compiles every program at least once: no compile bug is
-hidden by an old entry. NFSAC_TEST_XLA_CACHE=off turns it off.
+hidden by an old entry. NFSAC_TEST_XLA_CACHE=off turns it off; NFSAC_TEST_XLA_CACHE=DIR (an existing
+folder; `make test-fast` passes .cache/xla-test-fast) keeps the cache there across sessions (it
+grows by the programs each change makes new: `make clean` empties it).
 """
 from __future__ import annotations
 
@@ -20,6 +22,9 @@ if os.environ.get(_VAR) != "off":
     if not os.environ.get(_VAR):  # the first process of the session (xdist workers inherit it)
         os.environ[_VAR] = tempfile.mkdtemp(prefix="nfsac-test-xla-cache-")
         atexit.register(shutil.rmtree, os.environ[_VAR], ignore_errors=True)
+    elif not os.path.isdir(os.environ[_VAR]):
+        raise SystemExit(f"{_VAR}={os.environ[_VAR]!r}: not a folder; allowed: off, unset (a fresh "
+                         "folder per session) or an existing folder")
     # env vars reach the subprocesses (CLI tests); the config update covers an already-imported jax
     os.environ["JAX_COMPILATION_CACHE_DIR"] = os.environ[_VAR]
     os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0.5"
