@@ -60,8 +60,9 @@ test: $(STAMP)
 # compile options and the jaxlib version), so a rerun compiles only what changed; `make test` (and
 # CI) always starts from an empty one. TEST_CACHE=off: none; `make clean` empties it.
 TEST_CACHE ?= .cache/xla-test-fast
+TEST_CACHE_DIR := $(if $(filter off,$(TEST_CACHE)),,$(abspath $(TEST_CACHE)))
 test-fast: $(STAMP)
-	@$(if $(filter off,$(TEST_CACHE)),,mkdir -p $(TEST_CACHE) &&) NFSAC_TEST_XLA_CACHE=$(if $(filter off,$(TEST_CACHE)),off,$(abspath $(TEST_CACHE))) \
+	@$(if $(TEST_CACHE_DIR),mkdir -p $(TEST_CACHE_DIR) &&) NFSAC_TEST_XLA_CACHE=$(or $(TEST_CACHE_DIR),off) \
 	$(BIN)/python -m pytest -q $(XDIST) -m "not slow and not mjx" $(PYTEST_ARGS) tests; rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "make test-fast: pytest collected no tests" >&2; exit 1; fi; exit $$rc
 
@@ -171,5 +172,5 @@ bench-update: $(STAMP)
 	$(BIN)/nfsac bench update
 
 clean:
-	rm -rf $(VENV) .pytest_cache .hypothesis build *.egg-info .cache/xla-test-fast
+	rm -rf $(VENV) .pytest_cache .hypothesis build *.egg-info $(TEST_CACHE_DIR)
 	find . -name __pycache__ -type d -prune -exec rm -rf {} +

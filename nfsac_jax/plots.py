@@ -110,7 +110,9 @@ def _four_goals_panel(env, ax):
     return start
 
 
-def _draw_env(env, ax):
+def draw_env(env, ax):
+    """A toy task's reward map on `ax` (the figures' and the toy videos' background); returns
+    (the unwrapped task, its start point)."""
     env = getattr(env, "unwrapped", env)
     if hasattr(env, "pit_box"):
         return env, _pitfall_panel(env, ax)
@@ -139,7 +141,7 @@ def render_reward_map(env, trajectories=None, path: Optional[str] = "reward_map.
     own = ax is None
     if own:
         fig, ax = plt.subplots(figsize=(6, 5.4))
-    base, start = _draw_env(env, ax)
+    base, start = draw_env(env, ax)
     _draw_trajectories(ax, _as_list(trajectories), start)
     x0, x1, y0, y1 = _extent(base)
     ax.set_xlim(x0, x1)

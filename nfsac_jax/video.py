@@ -114,7 +114,7 @@ def toy_frames(env, states, rewards, size, episode: int) -> list[np.ndarray]:
     w, h = size
     path = np.stack([np.asarray(s.pipeline_state) for s in states])
     fig, ax = plt.subplots(figsize=(w / 100, h / 100), dpi=100)
-    plots._draw_env(env.unwrapped, ax)
+    plots.draw_env(env.unwrapped, ax)
     line, = ax.plot([], [], "-", color="white", lw=1.5)
     dot, = ax.plot([], [], "o", color="red", ms=4)
     frames, ret = [], 0.0
