@@ -124,11 +124,9 @@ def fast_compile():
 # few segments at toy sizes: compile is nearly all of their time, so they compile with FAST_COMPILE.
 # (The learning test, where run time counts, is not among them. Subprocesses the tests start get
 # the same options as XLA_FLAGS: tests/_helpers.py's subprocess_env.)
-# test_sweep is not: its sweep-point-equals-plain-run test asserts bitwise equality, which the
-# unoptimised code breaks by one ulp (4 agents vmapped vs 2).
 FAST_COMPILE_MODULES = {"test_bench_gpu", "test_bench_update", "test_cli", "test_eval_overlap", "test_host_envs",
                         "test_input_errors", "test_memory", "test_mjx_train_smoke", "test_nan_guard", "test_optimizer",
-                        "test_reliability", "test_shape", "test_sharding", "test_structural", "test_toy_figures",
+                        "test_reliability", "test_shape", "test_sharding", "test_structural", "test_sweep", "test_toy_figures",
                         "test_toy_metrics", "test_train", "test_video_tensorboard"}
 
 

@@ -16,7 +16,7 @@ from nfsac_jax.config import ConfigError, resolve, validate
 from nfsac_jax.runner import NonFiniteError, run
 from nfsac_jax.trainer import make_train, seed_keys
 
-from _helpers import FAST_COMPILE, assert_refused
+from _helpers import assert_refused
 
 TINY = dict(steps=200, eval_every=100, seeds=2, batch_size=16, buffer_size=300, start_steps=20, flows=1,
             hidden=(8,), critic_hidden=(8,), eval_episodes=1, analysis_every=0)
@@ -33,19 +33,23 @@ def stacked(hp, n):
 
 @pytest.fixture(scope="module")
 def pure():
-    """Metrics of: the constant program (alpha 0.02), the traced program at alpha 0.02 and 0.1
-    (one compile), and the 2-point alpha sweep (2 settings x 2 seeds in one program)."""
+    """Metrics of: the constant program (alpha 0.02, 2 seeds), the traced program at alpha 0.02 and
+    0.1 (one compile; 4 seeds, of which the first 2 are the plain run's: seed i does not depend on the
+    number of seeds), and the 2-point alpha sweep (2 settings x 2 seeds: 4 agents in one program).
+    The module compiles with XLA's fast-compile options (tests/conftest.py). Traced and swept both
+    vmap 4 agents (the sweep lowers to the traced program's HLO, hyperparameters being leaves), so
+    the comparison is bit for bit and tests what the sweep adds: each agent's key and values, and no
+    agent reading another's (at 2 agents against 4 XLA's CPU loops moved a return's last bit)."""
     cfg = tiny(alpha=ALPHAS[0])
     train = make_train(cfg)
-    keys = seed_keys(cfg)
-    # the constant program with XLA's fast-compile options (it is compared to rounding only; the
-    # traced and swept programs, compared bit for bit, keep the default optimisation)
-    _, const = jax.jit(jax.vmap(train), compiler_options=FAST_COMPILE)(keys)
+    _, const = jax.jit(jax.vmap(train))(seed_keys(cfg))
+    keys4 = seed_keys(tiny(alpha=ALPHAS[0], seeds=4))
     traced = jax.jit(jax.vmap(train))
-    plain = [traced(keys, stacked(train.program.hparams(tiny(alpha=a)), cfg.seeds))[1] for a in ALPHAS]
+    plain = [traced(keys4, stacked(train.program.hparams(tiny(alpha=a)), 4))[1] for a in ALPHAS]
     scfg = tiny(sweep={"alpha": list(ALPHAS)})
     strain = make_train(scfg)
     _, swept = jax.jit(jax.vmap(strain))(sweep.agent_keys(scfg), sweep.agent_hparams(strain.program))
+    plain = [jax.tree_util.tree_map(lambda x: x[:cfg.seeds], p) for p in plain]  # seeds 0 and 1
     return jax.device_get((const, plain, swept))
 
 
@@ -63,15 +67,8 @@ def test_traced_hyperparameters_match_the_constant_program(pure):
 def test_each_sweep_point_is_the_plain_run_with_that_value(pure):
     _, plain, swept = pure
     for i, _ in enumerate(ALPHAS):
-        for name in plain[i]:
-            got, want = swept[name][2 * i:2 * i + 2], plain[i][name]
-            if name.startswith("eval_return"):  # the mean and std of the returns
-                # a sum of rewards over an episode, batched over 4 agents here and 2 there: XLA's CPU
-                # loops take vector or scalar paths by batch size, which moves its last bit (seen: 1
-                # ulp in 1 of 4 returns, 2026-12-17), while the training itself stays bit for bit
-                np.testing.assert_array_max_ulp(got, want, maxulp=4)
-            else:  # exact: vmapping 4 agents instead of 2 reorders nothing in training
-                np.testing.assert_array_equal(got, want, err_msg=name)
+        for name in plain[i]:  # exact: the same agents, the other setting's agents beside them
+            np.testing.assert_array_equal(swept[name][2 * i:2 * i + 2], plain[i][name], err_msg=name)
     # the settings really differ, and each used its own alpha
     assert not np.array_equal(swept["q_loss"][:2], swept["q_loss"][2:])
     np.testing.assert_allclose(swept["alpha"][:, -1], np.repeat(np.float32(ALPHAS), 2))
