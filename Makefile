@@ -5,9 +5,10 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 PYTEST_ARGS ?=
 # pytest-xdist workers for make test / test-fast: one per core (CI: 2); whole test files go to one
-# worker (--dist loadfile), so a file's module fixtures (one MJX program per task) compile once.
+# worker (--dist loadfile), so a file's module fixtures (one MJX program per task) compile once;
+# files go out in collection order, the costliest first (tests/conftest.py's COSTLIEST_FIRST).
 TEST_WORKERS ?= 2
-XDIST    := $(if $(filter-out 0 1,$(TEST_WORKERS)),-n $(TEST_WORKERS) --dist loadfile,)
+XDIST    := $(if $(filter-out 0 1,$(TEST_WORKERS)),-n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder,)
 
 TASK     ?= hopper
 PROTOCOL ?= gpu

@@ -130,8 +130,24 @@ FAST_COMPILE_MODULES = {"test_bench_gpu", "test_bench_update", "test_cli", "test
                         "test_toy_metrics", "test_train", "test_video_tensorboard"}
 
 
+# The costliest files first (CPU seconds of a 2-worker `make test` here, 2026-12-17: 370, 230, 140,
+# 110, 100, 100, 75, then none above 65): xdist's loadfile hands files to whichever worker is free in
+# collection order (the Makefile turns off its own reordering by test count, which put these last),
+# so the long ones start at once and the short ones fill in at the end: the two workers finish
+# together instead of one waiting minutes for the other. Files not named keep their order after these.
+COSTLIEST_FIRST = ("test_mujoco_envs", "test_mjx_train_smoke", "test_train", "test_bench_gpu", "test_flows",
+                   "test_learning_four_goals", "test_reliability", "test_multiprocess", "test_host_envs",
+                   "test_eval_overlap", "test_toy_figures", "test_shape")
+
+
+def _module_name(item) -> str:
+    module = getattr(item, "module", None)
+    return "" if module is None else module.__name__.rsplit(".", 1)[-1]
+
+
 def pytest_collection_modifyitems(config, items):
     for item in items:
-        module = getattr(item, "module", None)
-        if module is not None and module.__name__.rsplit(".", 1)[-1] in FAST_COMPILE_MODULES:
+        if _module_name(item) in FAST_COMPILE_MODULES:
             item.fixturenames.insert(0, "fast_compile")
+    rank = {name: i for i, name in enumerate(COSTLIEST_FIRST)}
+    items.sort(key=lambda item: rank.get(_module_name(item), len(rank)))  # stable: within a file, as written
