@@ -138,6 +138,10 @@ FAST_COMPILE_MODULES = {"test_bench_gpu", "test_bench_update", "test_cli", "test
 COSTLIEST_FIRST = ("test_mujoco_envs", "test_mjx_train_smoke", "test_train", "test_bench_gpu", "test_flows",
                    "test_learning_four_goals", "test_reliability", "test_multiprocess", "test_host_envs",
                    "test_eval_overlap", "test_toy_figures", "test_shape")
+_unknown = sorted(n for n in FAST_COMPILE_MODULES | set(COSTLIEST_FIRST)
+                  if not os.path.isfile(os.path.join(os.path.dirname(__file__), n + ".py")))
+if _unknown:  # a renamed or removed file would silently lose its options or its place
+    raise pytest.UsageError(f"tests/conftest.py names no such test file: {', '.join(_unknown)}")
 
 
 def _module_name(item) -> str:
