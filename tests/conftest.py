@@ -130,8 +130,8 @@ FAST_COMPILE_MODULES = {"test_bench_gpu", "test_bench_update", "test_cli", "test
                         "test_toy_metrics", "test_train", "test_video_tensorboard"}
 
 
-# The costliest files first (CPU seconds of a 2-worker `make test` here, 2026-12-17: 370, 230, 140,
-# 110, 100, 100, 75, then none above 65): xdist's loadfile hands files to whichever worker is free in
+# The costliest files first (by their CPU time in `make test`: docs/TESTS-SPEED.md, seventeenth
+# session): xdist's loadfile hands files to whichever worker is free in
 # collection order (the Makefile turns off its own reordering by test count, which put these last),
 # so the long ones start at once and the short ones fill in at the end: the two workers finish
 # together instead of one waiting minutes for the other. Files not named keep their order after these.

@@ -42,10 +42,10 @@ def pure():
     agent reading another's (at 2 agents against 4 XLA's CPU loops moved a return's last bit)."""
     cfg = tiny(alpha=ALPHAS[0])
     train = make_train(cfg)
-    _, const = jax.jit(jax.vmap(train))(seed_keys(cfg))
-    keys4 = seed_keys(tiny(alpha=ALPHAS[0], seeds=4))
-    traced = jax.jit(jax.vmap(train))
-    plain = [traced(keys4, stacked(train.program.hparams(tiny(alpha=a)), 4))[1] for a in ALPHAS]
+    program = jax.jit(jax.vmap(train))  # without hparams the constant program, with them the traced one
+    _, const = program(seed_keys(cfg))
+    keys4 = seed_keys(tiny(seeds=4))
+    plain = [program(keys4, stacked(train.program.hparams(tiny(alpha=a)), 4))[1] for a in ALPHAS]
     scfg = tiny(sweep={"alpha": list(ALPHAS)})
     strain = make_train(scfg)
     _, swept = jax.jit(jax.vmap(strain))(sweep.agent_keys(scfg), sweep.agent_hparams(strain.program))
