@@ -18,6 +18,8 @@ from nfsac_jax.trainer import make_train, seed_keys
 
 from _helpers import assert_refused
 
+_default_jit = jax.jit  # XLA's default optimisation, also while the module's fast-compile options are on
+
 TINY = dict(steps=200, eval_every=100, seeds=2, batch_size=16, buffer_size=300, start_steps=20, flows=1,
             hidden=(8,), critic_hidden=(8,), eval_episodes=1, analysis_every=0)
 ALPHAS = (0.02, 0.1)
@@ -39,7 +41,8 @@ def pure():
     The module compiles with XLA's fast-compile options (tests/conftest.py). Traced and swept both
     vmap 4 agents (the sweep lowers to the traced program's HLO, hyperparameters being leaves), so
     the comparison is bit for bit and tests what the sweep adds: each agent's key and values, and no
-    agent reading another's (at 2 agents against 4 XLA's CPU loops moved a return's last bit)."""
+    agent reading another's. Last, the traced program at XLA's default optimisation at 2 agents and
+    at 4, for the batch-size check."""
     cfg = tiny(alpha=ALPHAS[0])
     train = make_train(cfg)
     program = jax.jit(jax.vmap(train))  # without hparams the constant program, with them the traced one
@@ -50,22 +53,39 @@ def pure():
     strain = make_train(scfg)
     _, swept = jax.jit(jax.vmap(strain))(sweep.agent_keys(scfg), sweep.agent_hparams(strain.program))
     plain = [jax.tree_util.tree_map(lambda x: x[:cfg.seeds], p) for p in plain]  # seeds 0 and 1
-    return jax.device_get((const, plain, swept))
+    # the traced program at default optimisation, 2 agents and 4 (the batch-size check below)
+    hp = train.program.hparams(cfg)
+    batch2 = _default_jit(jax.vmap(train))(seed_keys(cfg), stacked(hp, cfg.seeds))[1]
+    batch4 = _default_jit(jax.vmap(train))(keys4, stacked(hp, 4))[1]
+    batch4 = jax.tree_util.tree_map(lambda x: x[:cfg.seeds], batch4)
+    return jax.device_get((const, plain, swept, (batch2, batch4)))
 
 
 def test_traced_hyperparameters_match_the_constant_program(pure):
     # The same training: XLA fuses a program with constant hyperparameters differently from one with
     # traced ones, which moves a reduction's rounding (seen: the entropy metric, 3e-6 relative after
     # 2 segments, while the losses and returns stayed equal); 1e-5 relative bounds it here.
-    const, plain, _ = pure
+    const, plain, _, _ = pure
     assert set(const) == set(plain[0])
     for name in const:
         np.testing.assert_allclose(const[name], plain[0][name], rtol=1e-5, atol=1e-6, err_msg=name)
     assert np.all(plain[0]["nonfinite"] == -1)
 
 
+def test_two_agents_train_as_the_first_two_of_four(pure):
+    # default optimisation: the training bit for bit at either batch size; the evaluation returns
+    # (a sum of rewards over an episode) within 4 ulp: XLA's CPU loops take vector or scalar paths
+    # by batch size, which moved a return's last bit (1 ulp in 1 of 4, 2026-12-17)
+    batch2, batch4 = pure[3]
+    for name in batch2:
+        if name.startswith("eval_return"):
+            np.testing.assert_array_max_ulp(batch2[name], batch4[name], maxulp=4)
+        else:
+            np.testing.assert_array_equal(batch2[name], batch4[name], err_msg=name)
+
+
 def test_each_sweep_point_is_the_plain_run_with_that_value(pure):
-    _, plain, swept = pure
+    _, plain, swept, _ = pure
     for i, _ in enumerate(ALPHAS):
         for name in plain[i]:  # exact: the same agents, the other setting's agents beside them
             np.testing.assert_array_equal(swept[name][2 * i:2 * i + 2], plain[i][name], err_msg=name)
@@ -83,7 +103,7 @@ def test_sweep_run_folder_resume_tables_curves(pure, tmp_path):
     from nfsac_jax.plots import curve_series
     from nfsac_jax.tables import _cell, summary_from_metrics
 
-    _, _, swept = pure
+    _, _, swept, _ = pure
     grid = {"alpha": list(ALPHAS)}
     full = str(tmp_path / "full")
     run(tiny(out=full, sweep=grid), progress=False)
