@@ -8,6 +8,11 @@ survives the session, so every `make test` compiles every program at least once:
 hidden by an old entry. NFSAC_TEST_XLA_CACHE=off turns it off; NFSAC_TEST_XLA_CACHE=DIR (an existing
 folder; `make test-fast` passes .cache/xla-test-fast) keeps the cache there across sessions (it
 grows by the programs each change makes new: `make clean` empties it).
+
+What is cached (NFSAC_TEST_XLA_MIN_COMPILE_S, JAX's minimum compile time): in a fresh folder, programs
+that took >= 0.5 s to compile; a kept folder stores every program, so a rerun loads even the
+thousands of small ones. Writing those costs more than compiling them once, so a fresh folder skips
+them (docs/TESTS-SPEED.md, eighteenth session, has the measurement).
 """
 from __future__ import annotations
 
@@ -17,22 +22,31 @@ import shutil
 import tempfile
 
 _VAR = "NFSAC_TEST_XLA_CACHE"
+_MIN_VAR = "NFSAC_TEST_XLA_MIN_COMPILE_S"
 
 if os.environ.get(_VAR) != "off":
     if not os.environ.get(_VAR):  # the first process of the session (xdist workers inherit it)
         os.environ[_VAR] = tempfile.mkdtemp(prefix="nfsac-test-xla-cache-")
+        os.environ.setdefault(_MIN_VAR, "0.5")
         atexit.register(shutil.rmtree, os.environ[_VAR], ignore_errors=True)
     elif not os.path.isdir(os.environ[_VAR]):
         raise SystemExit(f"{_VAR}={os.environ[_VAR]!r}: not a folder; allowed: off, unset (a fresh "
                          "folder per session) or an existing folder")
+    os.environ.setdefault(_MIN_VAR, "0")  # a kept folder (the workers inherit the fresh one's 0.5)
+    try:
+        _min_compile_s = float(os.environ[_MIN_VAR])
+    except ValueError:
+        _min_compile_s = -1.0
+    if not _min_compile_s >= 0:
+        raise SystemExit(f"{_MIN_VAR}={os.environ[_MIN_VAR]!r}: allowed: a number of seconds >= 0")
     # env vars reach the subprocesses (CLI tests); the config update covers an already-imported jax
     os.environ["JAX_COMPILATION_CACHE_DIR"] = os.environ[_VAR]
-    os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0.5"
+    os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = os.environ[_MIN_VAR]
 
     import jax
 
     jax.config.update("jax_compilation_cache_dir", os.environ[_VAR])
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", _min_compile_s)
 
 
 import functools  # noqa: E402
