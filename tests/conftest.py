@@ -35,10 +35,10 @@ if os.environ.get(_VAR) != "off":
     os.environ.setdefault(_MIN_VAR, "0")  # a kept folder (the workers inherit the fresh one's 0.5)
     try:
         _min_compile_s = float(os.environ[_MIN_VAR])
+        if not _min_compile_s >= 0:  # NaN too
+            raise ValueError
     except ValueError:
-        _min_compile_s = -1.0
-    if not _min_compile_s >= 0:
-        raise SystemExit(f"{_MIN_VAR}={os.environ[_MIN_VAR]!r}: allowed: a number of seconds >= 0")
+        raise SystemExit(f"{_MIN_VAR}={os.environ[_MIN_VAR]!r}: allowed: a number of seconds >= 0") from None
     # env vars reach the subprocesses (CLI tests); the config update covers an already-imported jax
     os.environ["JAX_COMPILATION_CACHE_DIR"] = os.environ[_VAR]
     os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = os.environ[_MIN_VAR]

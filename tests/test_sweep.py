@@ -55,8 +55,9 @@ def pure():
     plain = [jax.tree_util.tree_map(lambda x: x[:cfg.seeds], p) for p in plain]  # seeds 0 and 1
     # the traced program at default optimisation, 2 agents and 4 (the batch-size check below)
     hp = train.program.hparams(cfg)
-    batch2 = _default_jit(jax.vmap(train))(seed_keys(cfg), stacked(hp, cfg.seeds))[1]
-    batch4 = _default_jit(jax.vmap(train))(keys4, stacked(hp, 4))[1]
+    default = _default_jit(jax.vmap(train))
+    batch2 = default(seed_keys(cfg), stacked(hp, cfg.seeds))[1]
+    batch4 = default(keys4, stacked(hp, 4))[1]
     batch4 = jax.tree_util.tree_map(lambda x: x[:cfg.seeds], batch4)
     return jax.device_get((const, plain, swept, (batch2, batch4)))
 
