@@ -1,5 +1,5 @@
-"""Helpers shared by several test modules: XLA's fast-compile options (for jit and for a test's
-subprocesses), a run folder's metrics rows, their comparison to float rounding, and a CLI call that
+"""Helpers shared by several test modules: XLA's fast-compile options (for the session and for a
+test's subprocesses), a run folder's metrics rows, their comparison to float rounding, and a CLI call that
 must be refused (exit 2, one line on stderr, nothing written)."""
 from __future__ import annotations
 
@@ -11,19 +11,42 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 # XLA's fast-compile options: no LLVM optimisation of the CPU code, and the classic fusion emitters
 # instead of the MLIR ones (they compile an MJX step slower here). They halve compile time or
 # better; the compiled code runs much slower, which only matters for tests that run long (figures:
-# docs/TESTS-SPEED.md). The program is the same HLO: results match to rounding.
+# docs/TESTS-SPEED.md). The program is the same HLO: results match to rounding. The whole session
+# compiles with them (tests/conftest.py: every module's jits, its eager ops, the subprocesses the
+# tests start); NFSAC_TEST_XLA_FAST=off compiles everything at XLA's defaults instead.
 FAST_COMPILE = {"xla_backend_optimization_level": 0, "xla_llvm_disable_expensive_passes": True,
                 "xla_cpu_use_fusion_emitters": False}
+# XLA's own defaults of the same options (xla/debug_options_flags.cc), as jit compiler options:
+# for one program, where a test needs the code users get (a run-bound learning test, a check of the
+# default-optimised program).
+DEFAULT_COMPILE = {"xla_backend_optimization_level": 3, "xla_llvm_disable_expensive_passes": False,
+                   "xla_cpu_use_fusion_emitters": True}
+FAST_VAR = "NFSAC_TEST_XLA_FAST"
+
+
+def fast_compile_on() -> bool:
+    """Whether this session compiles with FAST_COMPILE (NFSAC_TEST_XLA_FAST: on, the default, or off)."""
+    value = os.environ.get(FAST_VAR, "on")
+    if value not in ("on", "off"):
+        raise SystemExit(f"{FAST_VAR}={value!r}: allowed: on (the default) or off")
+    return value == "on"
+
+
+def xla_flags(devices: int | None = None) -> list[str]:
+    """XLA_FLAGS entries: FAST_COMPILE's (unless NFSAC_TEST_XLA_FAST=off), `devices` forced CPU
+    devices where given."""
+    flags = [f"--{k}={str(v).lower()}" for k, v in FAST_COMPILE.items()] if fast_compile_on() else []
+    if devices is not None:
+        flags.append(f"--xla_force_host_platform_device_count={devices}")
+    return flags
 
 
 def subprocess_env(devices: int | None = None) -> dict:
     """The environment of a test's subprocess (`python -m nfsac_jax ...`, `python -c ...`): this
-    repository on PYTHONPATH, JAX on the CPU, FAST_COMPILE for every compile (XLA_FLAGS; the runs a
-    test compares all start this way), and `devices` forced CPU devices where given."""
-    flags = [f"--{k}={str(v).lower()}" for k, v in FAST_COMPILE.items()]
-    if devices is not None:
-        flags.append(f"--xla_force_host_platform_device_count={devices}")
-    return dict(os.environ, XLA_FLAGS=" ".join(flags), JAX_PLATFORMS="cpu",
+    repository on PYTHONPATH, JAX on the CPU, the session's compile options (XLA_FLAGS, as in the
+    test process: the runs a test compares all compile alike), and `devices` forced CPU devices
+    where given."""
+    return dict(os.environ, XLA_FLAGS=" ".join(xla_flags(devices)), JAX_PLATFORMS="cpu",
                 PYTHONPATH=os.pathsep.join([ROOT, os.environ.get("PYTHONPATH", "")]))
 
 

@@ -13,6 +13,15 @@ What is cached (NFSAC_TEST_XLA_MIN_COMPILE_S, JAX's minimum compile time): in a 
 that took >= 0.5 s to compile; a kept folder stores every program, so a rerun loads even the
 thousands of small ones. Writing those costs more than compiling them once, so a fresh folder skips
 them (docs/TESTS-SPEED.md, eighteenth session, has the measurement).
+
+XLA's fast-compile options (tests/_helpers.py's FAST_COMPILE) for every compile of the session:
+building programs is most of the suite's CPU time, and the tests run them for a few steps. Every
+module's `jax.jit` calls get FAST_COMPILE as compiler options; everything else it compiles (eager
+ops, functions jitted at import, JAX's own jitted helpers such as its random-number programs) gets
+the classic fusion emitters from XLA_FLAGS and no LLVM optimisation from JAX's
+`jax_disable_most_optimizations`; subprocesses get all of them as XLA_FLAGS (tests/_helpers.py). Modules
+whose run time counts keep XLA's defaults (COMPILE below); NFSAC_TEST_XLA_FAST=off turns the fast
+options off everywhere.
 """
 from __future__ import annotations
 
@@ -20,6 +29,15 @@ import atexit
 import os
 import shutil
 import tempfile
+
+from _helpers import xla_flags  # noqa: E402  (imports no jax)
+
+# XLA's classic fusion emitters for every compile of the process (they compile much faster here, and
+# only XLA_FLAGS reaches eager ops and functions jitted at import; the other fast options are set
+# per module below), set before jax starts its backend; flags already there are kept and win
+_emitters = [f for f in xla_flags() if f.startswith("--xla_cpu_use_fusion_emitters=")]
+if _emitters and "--xla_cpu_use_fusion_emitters" not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = " ".join(_emitters + os.environ.get("XLA_FLAGS", "").split())
 
 _VAR = "NFSAC_TEST_XLA_CACHE"
 _MIN_VAR = "NFSAC_TEST_XLA_MIN_COMPILE_S"
@@ -96,52 +114,63 @@ def cache_lookups():
     jax.config.update("jax_persistent_cache_min_compile_time_secs", before)
 
 
-from _helpers import FAST_COMPILE  # noqa: E402  (XLA's fast-compile options)
-
-
-class _FastJit:
-    """jax.jit(fun, **kw) that compiles with FAST_COMPILE when called at top level; called inside
+class _OptionsJit:
+    """jax.jit(fun, **kw) that compiles with `options` when called at top level; called inside
     another trace (optax, rejax and others jit helpers that run nested) it is the plain jit, since
     JAX takes compiler options only on a top-level jit. Attributes (lower, eval_shape, ...) are the
-    fast one's."""
+    optioned one's."""
 
-    def __init__(self, real, fun, kw):
+    def __init__(self, real, fun, kw, options):
         self._plain = real(fun, **kw)
-        self._fast = real(fun, **{**kw, "compiler_options": {**FAST_COMPILE, **(kw.get("compiler_options") or {})}})
+        self._opts = real(fun, **{**kw, "compiler_options": {**options, **(kw.get("compiler_options") or {})}})
         functools.update_wrapper(self, fun)
 
     def __call__(self, *args, **kwargs):
-        return (self._fast if jax_core.trace_state_clean() else self._plain)(*args, **kwargs)
+        return (self._opts if jax_core.trace_state_clean() else self._plain)(*args, **kwargs)
 
     def __get__(self, obj, objtype=None):  # a jitted method binds its instance, as jax.jit's does
         return self if obj is None else functools.partial(self, obj)
 
     def __getattr__(self, name):
-        return getattr(self._fast, name)
+        return getattr(self._opts, name)
 
 
-@pytest.fixture(scope="module")
-def fast_compile():
-    """Every `jax.jit` called in the module (the library's included, module fixtures too) compiles
-    with FAST_COMPILE. (Functions jitted at import time, `@jax.jit` decorators, keep the default.)"""
+from _helpers import DEFAULT_COMPILE, FAST_COMPILE, fast_compile_on  # noqa: E402
+
+_FAST = fast_compile_on()
+jax.config.update("jax_disable_most_optimizations", _FAST)  # collection and session fixtures too
+
+# module: (the options of its jax.jit calls, of everything else it compiles), where they are not
+# both "fast". Run time counts in these: the learning run (10,000 steps: at the fast options it took
+# 577 s instead of 162 s, docs/TESTS-SPEED.md, eleventh session) and the gap statistic's k-means
+# (analysis.py's kernels, jitted at import) that the toy figures and measures compute.
+COMPILE = {"test_learning_four_goals": ("default", "default"),
+           "test_toy_figures": ("fast", "default"),
+           "test_toy_metrics": ("fast", "default")}
+
+
+@pytest.fixture(scope="module", autouse=True)
+def compile_options(request):
+    """The module's compile options (COMPILE): every `jax.jit` called in it (the library's included,
+    module fixtures too) compiles with FAST_COMPILE or XLA's defaults (DEFAULT_COMPILE), and JAX's
+    `jax_disable_most_optimizations` is on or off for the rest."""
+    if not _FAST:
+        yield
+        return
+    jits, rest = COMPILE.get(request.module.__name__.rsplit(".", 1)[-1], ("fast", "fast"))
+    options = FAST_COMPILE if jits == "fast" else DEFAULT_COMPILE
     real = jax.jit
 
     def jit(fun=None, /, **kw):
-        return (lambda f: _FastJit(real, f, kw)) if fun is None else _FastJit(real, fun, kw)
+        return (lambda f: _OptionsJit(real, f, kw, options)) if fun is None else _OptionsJit(real, fun, kw, options)
 
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(jax, "jit", jit)
-        yield
-
-
-# The modules whose tests compile training programs (or whole benchmarks) and then run them for a
-# few segments at toy sizes: compile is nearly all of their time, so they compile with FAST_COMPILE.
-# (The learning test, where run time counts, is not among them. Subprocesses the tests start get
-# the same options as XLA_FLAGS: tests/_helpers.py's subprocess_env.)
-FAST_COMPILE_MODULES = {"test_bench_gpu", "test_bench_update", "test_cli", "test_eval_overlap", "test_host_envs",
-                        "test_input_errors", "test_memory", "test_mjx_train_smoke", "test_nan_guard", "test_optimizer",
-                        "test_reliability", "test_shape", "test_sharding", "test_structural", "test_sweep", "test_toy_figures",
-                        "test_toy_metrics", "test_train", "test_video_tensorboard"}
+        jax.config.update("jax_disable_most_optimizations", rest == "fast")
+        try:
+            yield
+        finally:
+            jax.config.update("jax_disable_most_optimizations", True)
 
 
 # The costliest files first (by their CPU time in `make test`: docs/TESTS-SPEED.md, seventeenth
@@ -152,7 +181,7 @@ FAST_COMPILE_MODULES = {"test_bench_gpu", "test_bench_update", "test_cli", "test
 COSTLIEST_FIRST = ("test_mujoco_envs", "test_mjx_train_smoke", "test_train", "test_bench_gpu", "test_flows",
                    "test_learning_four_goals", "test_reliability", "test_multiprocess", "test_host_envs",
                    "test_eval_overlap", "test_toy_figures", "test_shape")
-_unknown = sorted(n for n in FAST_COMPILE_MODULES | set(COSTLIEST_FIRST)
+_unknown = sorted(n for n in set(COMPILE) | set(COSTLIEST_FIRST)
                   if not os.path.isfile(os.path.join(os.path.dirname(__file__), n + ".py")))
 if _unknown:  # a renamed or removed file would silently lose its options or its place
     raise pytest.UsageError(f"tests/conftest.py names no such test file: {', '.join(_unknown)}")
@@ -164,8 +193,5 @@ def _module_name(item) -> str:
 
 
 def pytest_collection_modifyitems(config, items):
-    for item in items:
-        if _module_name(item) in FAST_COMPILE_MODULES:
-            item.fixturenames.insert(0, "fast_compile")
     rank = {name: i for i, name in enumerate(COSTLIEST_FIRST)}
     items.sort(key=lambda item: rank.get(_module_name(item), len(rank)))  # stable: within a file, as written

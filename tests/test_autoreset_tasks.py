@@ -20,12 +20,13 @@ import numpy as np
 import pytest
 
 import envs
-from _helpers import FAST_COMPILE
+from _helpers import DEFAULT_COMPILE
 
-# without the classic fusion emitters: with them XLA computes `obs` and `final_obs` of a step that
-# did not end (the same value) in two fusions that round one ulp apart, and the exact check below
-# fails (seen on four_goals); the toy program compiles in about a second either way
-_COMPILE = {k: v for k, v in FAST_COMPILE.items() if k != "xla_cpu_use_fusion_emitters"}
+# the session's fast options (tests/conftest.py) but XLA's default fusion emitters: with the classic
+# ones XLA computes `obs` and `final_obs` of a step that did not end (the same value) in two fusions
+# that round one ulp apart, and the exact check below fails (seen on four_goals); the toy program
+# compiles in about a second either way
+_COMPILE = {"xla_cpu_use_fusion_emitters": DEFAULT_COMPILE["xla_cpu_use_fusion_emitters"]}
 
 B, T, LENGTH = 2, 9, 3
 

@@ -9,8 +9,8 @@ then a T_RUN = 9 step batched rollout of AutoReset(envs.make(name, episode_lengt
 task tests read its first T = 3 steps (no time limit reached there); the auto-reset test all 9. All
 tests of a task call the same probe with arrays of the same shapes (module-level cache), so nothing
 recompiles. Reset and rollout in one program compile in about half the time of two separate
-programs, and XLA's backend optimisation is off (it halves CPU compile time again; the few steps run
-here do not need fast code). The toy tasks' auto-reset test is tests/test_autoreset_tasks.py.
+programs, and XLA's backend optimisation is off, as for the whole session (tests/conftest.py: it
+halves CPU compile time again; the few steps run here do not need fast code). The toy tasks' auto-reset test is tests/test_autoreset_tasks.py.
 """
 from __future__ import annotations
 
@@ -20,7 +20,6 @@ import numpy as np
 import pytest
 
 import envs
-from _helpers import FAST_COMPILE
 
 pytestmark = pytest.mark.mjx
 
@@ -58,7 +57,7 @@ class Harness:
         self.nq = int(self.task.sys.q_size())
         self.info_spec = INFO_EDITS.get(name, {})
         self.keys = jax.random.split(jax.random.PRNGKey(0), B)
-        self.probe = jax.jit(self._probe, compiler_options=FAST_COMPILE)
+        self.probe = jax.jit(self._probe)
         self._base = None
 
     def _probe(self, keys, qpos_set, qpos_mask, info_set, info_mask, actions):

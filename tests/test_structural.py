@@ -2,8 +2,8 @@
 flow count into OUT/flows=N/, each the plain run with that value (metrics rows equal); the top folder
 has the plan and a flat summary, and tables, curves and the toy table read it; a resume skips the
 finished run and resumes the unfinished one to the uninterrupted rows; bad structural values are
-refused (exit 2, one line) before anything is created or compiled. Two tiny programs (compiled with
-conftest's FAST_COMPILE); the plain reference runs load them from the session's compilation cache."""
+refused (exit 2, one line) before anything is created or compiled. Two tiny programs; the plain
+reference runs load them from the session's compilation cache."""
 import json
 import os
 import shutil
@@ -16,8 +16,6 @@ from nfsac_jax.config import resolve
 
 from _helpers import assert_refused, exit_code, metrics_rows
 
-pytestmark = pytest.mark.usefixtures("fast_compile")
-
 TINY = dict(steps=200, eval_every=100, seeds=2, batch_size=16, buffer_size=300, start_steps=20,
             hidden=(8,), critic_hidden=(8,), eval_episodes=1, analysis_every=0)
 FLAGS = ["--preset", "four_goals-sacnf", "--steps", "200", "--eval-every", "100", "--seeds", "2", "--batch-size", "16",
@@ -28,7 +26,7 @@ ALPHAS = [0.02, 0.1]
 
 
 @pytest.fixture(scope="module")
-def swept(fast_compile, tmp_path_factory):
+def swept(tmp_path_factory):
     out = tmp_path_factory.mktemp("structural") / "sw"
     assert main(["train", *FLAGS, *GRID, "--out", str(out)]) == 0
     return out

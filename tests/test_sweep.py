@@ -3,6 +3,7 @@ constant program, every point of a sweep is the plain run with that value, the r
 setting, resume continues the whole sweep, bad sweeps are refused before compiling, the NaN guard
 names the setting."""
 import csv
+import functools
 import json
 import os
 
@@ -16,9 +17,10 @@ from nfsac_jax.config import ConfigError, resolve, validate
 from nfsac_jax.runner import NonFiniteError, run
 from nfsac_jax.trainer import make_train, seed_keys
 
-from _helpers import assert_refused
+from _helpers import DEFAULT_COMPILE, assert_refused
 
-_default_jit = jax.jit  # XLA's default optimisation, also while the module's fast-compile options are on
+# XLA's default optimisation (the session compiles with the fast options: tests/conftest.py)
+_default_jit = functools.partial(jax.jit, compiler_options=DEFAULT_COMPILE)
 
 TINY = dict(steps=200, eval_every=100, seeds=2, batch_size=16, buffer_size=300, start_steps=20, flows=1,
             hidden=(8,), critic_hidden=(8,), eval_episodes=1, analysis_every=0)
@@ -38,7 +40,7 @@ def pure():
     """Metrics of: the constant program (alpha 0.02, 2 seeds), the traced program at alpha 0.02 and
     0.1 (one compile; 4 seeds, of which the first 2 are the plain run's: seed i does not depend on the
     number of seeds), and the 2-point alpha sweep (2 settings x 2 seeds: 4 agents in one program).
-    The module compiles with XLA's fast-compile options (tests/conftest.py). Traced and swept both
+    The session compiles with XLA's fast-compile options (tests/conftest.py). Traced and swept both
     vmap 4 agents (the sweep lowers to the traced program's HLO, hyperparameters being leaves), so
     the comparison is bit for bit and tests what the sweep adds: each agent's key and values, and no
     agent reading another's. Last, the traced program at XLA's default optimisation at 2 agents and
