@@ -30,14 +30,15 @@ import os
 import shutil
 import tempfile
 
-from _helpers import xla_flags  # noqa: E402  (imports no jax)
+from _helpers import DEFAULT_COMPILE, FAST_COMPILE, fast_compile_on  # imports no jax
 
+_FAST = fast_compile_on()
 # XLA's classic fusion emitters for every compile of the process (they compile much faster here, and
 # only XLA_FLAGS reaches eager ops and functions jitted at import; the other fast options are set
-# per module below), set before jax starts its backend; flags already there are kept and win
-_emitters = [f for f in xla_flags() if f.startswith("--xla_cpu_use_fusion_emitters=")]
-if _emitters and "--xla_cpu_use_fusion_emitters" not in os.environ.get("XLA_FLAGS", ""):
-    os.environ["XLA_FLAGS"] = " ".join(_emitters + os.environ.get("XLA_FLAGS", "").split())
+# per module below), set before jax starts its backend; a setting already there (a user's) wins
+if _FAST and "--xla_cpu_use_fusion_emitters" not in os.environ.get("XLA_FLAGS", ""):
+    _emitters = str(FAST_COMPILE["xla_cpu_use_fusion_emitters"]).lower()
+    os.environ["XLA_FLAGS"] = f"--xla_cpu_use_fusion_emitters={_emitters} " + os.environ.get("XLA_FLAGS", "")
 
 _VAR = "NFSAC_TEST_XLA_CACHE"
 _MIN_VAR = "NFSAC_TEST_XLA_MIN_COMPILE_S"
@@ -135,9 +136,6 @@ class _OptionsJit:
         return getattr(self._opts, name)
 
 
-from _helpers import DEFAULT_COMPILE, FAST_COMPILE, fast_compile_on  # noqa: E402
-
-_FAST = fast_compile_on()
 jax.config.update("jax_disable_most_optimizations", _FAST)  # collection and session fixtures too
 
 # module: (the options of its jax.jit calls, of everything else it compiles), where they are not
@@ -170,7 +168,7 @@ def compile_options(request):
         try:
             yield
         finally:
-            jax.config.update("jax_disable_most_optimizations", True)
+            jax.config.update("jax_disable_most_optimizations", _FAST)
 
 
 # The costliest files first (by their CPU time in `make test`: docs/TESTS-SPEED.md, seventeenth
