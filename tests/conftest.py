@@ -30,15 +30,16 @@ import os
 import shutil
 import tempfile
 
-from _helpers import DEFAULT_COMPILE, FAST_COMPILE, fast_compile_on  # imports no jax
+from _helpers import DEFAULT_COMPILE, FAST_COMPILE, fast_compile_on, xla_flags  # imports no jax
 
 _FAST = fast_compile_on()
 # XLA's classic fusion emitters for every compile of the process (they compile much faster here, and
 # only XLA_FLAGS reaches eager ops and functions jitted at import; the other fast options are set
 # per module below), set before jax starts its backend; a setting already there (a user's) wins
-if _FAST and "--xla_cpu_use_fusion_emitters" not in os.environ.get("XLA_FLAGS", ""):
-    _emitters = str(FAST_COMPILE["xla_cpu_use_fusion_emitters"]).lower()
-    os.environ["XLA_FLAGS"] = f"--xla_cpu_use_fusion_emitters={_emitters} " + os.environ.get("XLA_FLAGS", "")
+_EMITTERS = "--xla_cpu_use_fusion_emitters="
+if _FAST and _EMITTERS not in os.environ.get("XLA_FLAGS", ""):
+    _flag = next(f for f in xla_flags() if f.startswith(_EMITTERS))  # FAST_COMPILE's, as subprocesses get it
+    os.environ["XLA_FLAGS"] = f"{_flag} " + os.environ.get("XLA_FLAGS", "")
 
 _VAR = "NFSAC_TEST_XLA_CACHE"
 _MIN_VAR = "NFSAC_TEST_XLA_MIN_COMPILE_S"
