@@ -18,7 +18,9 @@ import jax  # noqa: E402
 from envs import host as host_envs  # noqa: E402
 from nfsac_jax.config import ConfigError, resolve, validate  # noqa: E402
 
-from _helpers import subprocess_env  # noqa: E402
+from nfsac_jax.cli import main  # noqa: E402
+
+from _helpers import assert_refused, exit_code, subprocess_env  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 pytestmark = pytest.mark.skipif(host_envs.available("gym:Hopper-v5") is not None,
@@ -59,22 +61,22 @@ def test_short_run_cli_writes_the_run_folder(tmp_path):
     assert [step for step, _ in read_scalars(str(out / "tensorboard" / "seed_1"))["eval_return"]] == [100, 200]
 
 
-def test_bad_task_names_exit_2():
-    proc = _cli("train", "--env", "gym:Nope-v5", "--steps", "10")
-    assert proc.returncode == 2
-    assert proc.stderr.count("\n") == 1 and "gym:" in proc.stderr and "Hopper-v5" in proc.stderr
-    proc = _cli("train", "--env", "Hopper-v5")
-    assert proc.returncode == 2 and "gym:" in proc.stderr and "pybullet:" in proc.stderr
+def test_bad_task_names_exit_2(capsys):
+    # in-process through the CLI's main (test_cli checks the exit code of a real `python -m nfsac_jax`)
+    assert exit_code(main, ["train", "--env", "gym:Nope-v5", "--steps", "10"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "gym:" in err and "Hopper-v5" in err
+    assert exit_code(main, ["train", "--env", "Hopper-v5"]) == 2
+    err = capsys.readouterr().err
+    assert "gym:" in err and "pybullet:" in err
     with pytest.raises(ConfigError, match="eval_mode"):
         validate(resolve(None, **dict(TINY, eval_mode="overlap")))
     # the host runner has no setting axis and runs on one device: refused before anything is built
-    proc = _cli("train", "--preset", "gym_hopper-sac-paper", "--sweep", "lr=1e-3,3e-4", "--out", "/nonexistent/x")
-    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "sweep" in proc.stderr
-    proc = _cli("train", "--preset", "gym_hopper-sac-paper", "--sweep", "flows=1,2", "--out", "/nonexistent/x")
-    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "sweep" in proc.stderr
-    proc = _cli("train", "--preset", "gym_hopper-sac-paper", "--coordinator", "localhost:1234", "--num-processes", "2",
-                "--process-id", "0")
-    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "coordinator" in proc.stderr
+    for sweep in ("lr=1e-3,3e-4", "flows=1,2"):
+        assert_refused(main, ["train", "--preset", "gym_hopper-sac-paper", "--sweep", sweep, "--out", "/nonexistent/x"],
+                       capsys, "sweep")
+    assert_refused(main, ["train", "--preset", "gym_hopper-sac-paper", "--coordinator", "localhost:1234",
+                          "--num-processes", "2", "--process-id", "0"], capsys, "coordinator")
     with pytest.raises(ConfigError, match="devices.*allowed: 1"):
         validate(resolve(None, **dict(TINY, devices=2)))
 
@@ -213,7 +215,7 @@ def test_pybullet_task_steps():
     assert result.rows[-1]["updates"] == 100 - 32 + 1
 
 
-def test_bench_host_refuses_a_warmup_below_the_batch():
-    proc = _cli("bench", "host", "--warmup", "10")
-    assert proc.returncode == 2 and proc.stderr.count("\n") == 1
-    assert "warmup" in proc.stderr and "256" in proc.stderr
+def test_bench_host_refuses_a_warmup_below_the_batch(capsys):
+    assert exit_code(main, ["bench", "host", "--warmup", "10"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "warmup" in err and "256" in err
