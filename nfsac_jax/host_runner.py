@@ -102,9 +102,18 @@ class HostProgram:
         key, k = jax.random.split(state.key)
         return state.replace(key=key), self._act(state.params, state.env_steps, obs, k)
 
-    def step(self, state: HostState, trans: replay_lib.Transition, next_obs):
-        """Insert `trans` (leaves [num_envs, ...]), update, and act on `next_obs` (after resets)."""
+    def unpack(self, packed):
+        """(transition, next obs after resets) from one seed's `pack`ed step [num_envs, width]."""
+        o, a = self.obs_size, self.act_size
+        trans = replay_lib.Transition(obs=packed[:, :o], action=packed[:, o:o + a], reward=packed[:, o + a],
+                                      next_obs=packed[:, o + a + 1:2 * o + a + 1], terminal=packed[:, 2 * o + a + 1])
+        return trans, packed[:, 2 * o + a + 2:]
+
+    def step(self, state: HostState, packed):
+        """Insert the step's transitions, update, and act on the next observations (after resets);
+        `packed` [num_envs, width] is one seed's slice of `pack`."""
         cfg = self.cfg
+        trans, next_obs = self.unpack(packed)
         key, k_upd, k_act = jax.random.split(state.key, 3)
         replay = replay_lib.insert(state.replay, trans)
         env_steps = state.env_steps + cfg.num_envs
@@ -235,9 +244,24 @@ def build(cfg: Config):
     return hp, Compiled(hp), train_envs, eval_envs
 
 
-def _transition(obs, action, reward, final, terminal):
-    return replay_lib.Transition(jnp.asarray(obs), jnp.asarray(action), jnp.asarray(reward),
-                                 jnp.asarray(final), jnp.asarray(terminal))
+def pack(obs, action, reward, final, terminal, nxt) -> np.ndarray:
+    """A step's host data as one float32 array [seeds, n, 3 * obs + act + 2] (obs, action, reward,
+    final obs, terminal, next obs after resets): one host-to-device transfer per step instead of six
+    (on a GPU each transfer is a round trip of its own)."""
+    return np.concatenate([obs, action, reward[..., None], final, terminal[..., None], nxt], axis=-1, dtype=np.float32)
+
+
+def advance(fns: Compiled, envs: HostEnvs, state: HostState, obs, action, clock: Optional[dict] = None):
+    """One training step of every seed: the host environments step on `action`, then the one jitted
+    call (insert, update, next actions). -> (state, next actions, next obs, finished returns per
+    seed). `clock["host"]` (if given) accumulates the seconds spent in the environments."""
+    a = np.asarray(action)  # the step's one device-to-host transfer (waits for the previous call)
+    t = time.perf_counter()
+    final, reward, terminal, nxt, finished = envs.step(a)
+    if clock is not None:
+        clock["host"] += time.perf_counter() - t
+    state, action = fns.step(state, jnp.asarray(pack(obs, a, reward, final, terminal, nxt)))
+    return state, action, nxt, finished
 
 
 def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bool = True, stream=None,
@@ -291,12 +315,9 @@ def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bo
             t_train = time.perf_counter()
             finished = [[] for _ in range(cfg.seeds)]
             for _ in range(cfg.iters_per_segment):
-                a = np.asarray(action)  # the step's one device round trip
-                final, reward, terminal, nxt, done_returns = train_envs.step(a)
+                state, action, obs, done_returns = advance(fns, train_envs, state, obs, action)
                 for s, f in enumerate(done_returns):
                     finished[s].extend(f)
-                state, action = fns.step(state, _transition(obs, a, reward, final, terminal), jnp.asarray(nxt))
-                obs = nxt
             analyse = bool(cfg.analysis_every) and (done_steps + cfg.eval_every) // cfg.analysis_every > done_steps // cfg.analysis_every
             state, m = fns.segment_end(state, analyse)
             m = jax.device_get(m)
@@ -344,9 +365,17 @@ def restore(cfg: Config):
     return ckpt.restore(os.path.join(cfg.out, "checkpoints"), template)
 
 
-def benchmark(cfg: Config, steps: int, warmup: int = 300) -> dict:
+def benchmark(cfg: Config, steps: int, warmup: int = 300, probe: int = 200) -> dict:
     """Env steps per second of the training loop (host steps + the one jitted call per step), after
-    `warmup` iterations (compile included there), over `steps` iterations; no evaluation."""
+    `warmup` iterations (compile included there), over `steps` iterations; no evaluation.
+
+    Then `probe` more iterations (at most `steps`) with a wait after each part, for where a step's
+    time goes (`parts_ms`, milliseconds per iteration): `fetch` (the actions to the host), `host_env`
+    (the environments), `transfer` (the packed step to the device), `call` (the jitted call until
+    its actions are ready); and `empty_call`, a jitted call that takes and returns the same state
+    (donated) and does nothing else: what passing the state costs without any work. The timed loop
+    overlaps nothing either (each step waits for the previous call's actions), so its time per
+    iteration is about the sum of the parts."""
     cfg = validate(cfg)
     hp, fns, train_envs, eval_envs = build(cfg)
     eval_envs.close()
@@ -354,25 +383,54 @@ def benchmark(cfg: Config, steps: int, warmup: int = 300) -> dict:
     state = fns.init(seed_keys(cfg))
     obs = train_envs.reset(0)
     state, action = fns.first_action(state, jnp.asarray(obs))
-    host_s = 0.0
-    t0 = None
-    for it in range(warmup + steps):
-        if it == warmup:
-            np.asarray(action)
-            t0, host_s = time.perf_counter(), 0.0
-        a = np.asarray(action)
-        th = time.perf_counter()
-        final, reward, terminal, nxt, _ = train_envs.step(a)
-        host_s += time.perf_counter() - th
-        state, action = fns.step(state, _transition(obs, a, reward, final, terminal), jnp.asarray(nxt))
-        obs = nxt
-    np.asarray(action)
-    wall = time.perf_counter() - t0
-    train_envs.close()
+    clock = {"host": 0.0}
+    try:
+        for _ in range(warmup):
+            state, action, obs, _ = advance(fns, train_envs, state, obs, action)
+        np.asarray(action)
+        clock["host"], t0 = 0.0, time.perf_counter()
+        for _ in range(steps):
+            state, action, obs, _ = advance(fns, train_envs, state, obs, action, clock)
+        np.asarray(action)
+        wall = time.perf_counter() - t0
+        host_s, updates = clock["host"], int(np.asarray(state.updates)[0])
+        parts = _probe(fns, train_envs, state, obs, action, min(probe, steps))  # takes the state (donated)
+    finally:
+        train_envs.close()
     iters = steps
     return {"iterations": iters, "seeds": cfg.seeds, "num_envs": cfg.num_envs, "wall_s": round(wall, 3),
             "iterations_per_s": round(iters / wall, 1),
             "env_steps_per_s_per_seed": round(iters * cfg.num_envs / wall, 1),
             "env_steps_per_s_all_seeds": round(iters * cfg.num_envs * cfg.seeds / wall, 1),
             "host_env_step_share": round(host_s / wall, 3),
-            "updates": int(np.asarray(state.updates)[0])}
+            "ms_per_iteration": round(1e3 * wall / iters, 3), "parts_ms": parts,
+            "updates": updates}
+
+
+def _probe(fns: Compiled, envs: HostEnvs, state: HostState, obs, action, n: int) -> dict:
+    """benchmark's parts: n iterations of `advance`'s work, waiting after each part; ms per iteration."""
+    if n < 1:
+        return {}
+    total = dict.fromkeys(("fetch", "host_env", "transfer", "call", "empty_call"), 0.0)
+    touch = jax.jit(lambda st: st, donate_argnums=0)
+    state = touch(state)
+    jax.block_until_ready(state)  # compiled before timing
+    for _ in range(n):
+        t = time.perf_counter()
+        a = np.asarray(action)
+        t1 = time.perf_counter()
+        final, reward, terminal, nxt, _ = envs.step(a)
+        t2 = time.perf_counter()
+        dev = jax.device_put(pack(obs, a, reward, final, terminal, nxt))
+        dev.block_until_ready()
+        t3 = time.perf_counter()
+        state, action = fns.step(state, dev)
+        action.block_until_ready()
+        t4 = time.perf_counter()
+        state = touch(state)
+        jax.block_until_ready(state.env_steps)
+        t5 = time.perf_counter()
+        obs = nxt
+        for name, dt in zip(total, (t1 - t, t2 - t1, t3 - t2, t4 - t3, t5 - t4)):
+            total[name] += dt
+    return {name: round(1e3 * v / n, 4) for name, v in total.items()}

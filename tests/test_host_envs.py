@@ -111,11 +111,8 @@ def _stored(cfg):
     state = fns.init(host_runner.seed_keys(hp.cfg))
     obs = train_envs.reset(0)
     state, action = fns.first_action(state, jax.numpy.asarray(obs))
-    for _ in range(hp.cfg.steps):
-        a = np.asarray(action)
-        final, reward, terminal, nxt, _ = train_envs.step(a)
-        state, action = fns.step(state, host_runner._transition(obs, a, reward, final, terminal), jax.numpy.asarray(nxt))
-        obs = nxt
+    for _ in range(hp.cfg.steps):  # the training loop's step (host_runner.run)
+        state, action, obs, _ = host_runner.advance(fns, train_envs, state, obs, action)
     train_envs.close()
     data = jax.tree_util.tree_map(lambda x: np.asarray(x[0]), state.replay.data)
     return data, rec.log
@@ -213,6 +210,18 @@ def test_pybullet_task_steps():
     assert [r["env_steps"] for r in result.rows] == [50, 100]
     assert all(math.isfinite(r["eval_return"]) and math.isfinite(r["q_loss"]) for r in result.rows)
     assert result.rows[-1]["updates"] == 100 - 32 + 1
+
+
+def test_bench_host_times_the_training_step_and_its_parts():
+    from nfsac_jax import host_runner
+
+    cfg = validate(resolve(None, **TINY))
+    r = host_runner.benchmark(cfg, steps=12, warmup=cfg.batch_size, probe=5)
+    assert r["iterations"] == 12 and r["seeds"] == 2
+    assert r["updates"] == 12 + 1  # the warm-up's last step fills the batch: every timed step updates
+    assert r["ms_per_iteration"] > 0 and 0 < r["host_env_step_share"] < 1
+    assert set(r["parts_ms"]) == {"fetch", "host_env", "transfer", "call", "empty_call"}
+    assert all(v > 0 for v in r["parts_ms"].values())
 
 
 def test_bench_host_refuses_a_warmup_below_the_batch(capsys):
