@@ -228,3 +228,6 @@ def test_bench_host_refuses_a_warmup_below_the_batch(capsys):
     assert exit_code(main, ["bench", "host", "--warmup", "10"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "warmup" in err and "256" in err
+    assert exit_code(main, ["bench", "host", "--probe", "-1"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "probe" in err and ">= 0" in err

@@ -1,6 +1,7 @@
 """The host runner's speed at the paper protocol (`nfsac bench host`): env steps per second of a
 host-stepped gymnasium task (host steps + the one jitted call per step), after a warm-up that
-includes the compile; no evaluation. docs/BENCHMARKS.md ("Host tasks") has the measured figures.
+includes the compile; no evaluation; then where a step's time goes (`parts_ms`,
+host_runner.benchmark). docs/BENCHMARKS.md ("Host tasks") has the measured figures.
 
 The 1M-step estimate is the timed rate extrapolated (updates run at every timed step); the issue's
 target is a 5-seed 1M-step run in <= 20 minutes on one GPU.
@@ -22,9 +23,13 @@ def run(argv: list[str]) -> dict:
     p.add_argument("--seeds", type=int, default=5)
     p.add_argument("--steps", type=int, default=2000, help="timed iterations")
     p.add_argument("--warmup", type=int, default=300, help="iterations before timing (>= the batch size, so every timed step updates)")
+    p.add_argument("--probe", type=int, default=200,
+                   help="iterations after the timed ones with a wait after each part (parts_ms; 0: none)")
     args = p.parse_args(argv)
     if args.steps < 1:
         raise ConfigError("steps", f"expected an integer >= 1, got {args.steps}")
+    if args.probe < 0:
+        raise ConfigError("probe", f"expected an integer >= 0, got {args.probe}")
     cfgs = []
     for name in args.presets.split(","):
         cfg = validate(resolve(name, seeds=args.seeds))
@@ -33,7 +38,7 @@ def run(argv: list[str]) -> dict:
         cfgs.append((name, cfg))
     rows = {}
     for name, cfg in cfgs:
-        r = host_runner.benchmark(cfg, steps=args.steps, warmup=args.warmup)
+        r = host_runner.benchmark(cfg, steps=args.steps, warmup=args.warmup, probe=args.probe)
         r["hours_per_1m_steps"] = round(1e6 / r["iterations_per_s"] / 3600.0, 2)
         rows[name] = r
     return {"device": str(jax.devices()[0].device_kind), "backend": jax.default_backend(), "rows": rows}
