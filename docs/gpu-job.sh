@@ -33,6 +33,9 @@
 #                 farama-notifications==0.0.4 to wheels.sh), as its own PAR line:
 #                   bench host --seeds 5 --steps 1500 --warmup 300 --presets gym_hopper-sacnf-paper,gym_hopper-sac-paper
 #                 (its JSON is the end of $L/par_N.log)
+#   host SECS     issue 22's host-runner measurement twice, side by side: `nfsac bench host` (5 seeds,
+#                 both gym_hopper paper presets, parts_ms) with XLA's default flags, then with its GPU
+#                 command buffers off (~2 min each on an H200); JSON in runs/bench-host/
 #   monitor SECS  report progress until SECS are nearly used, pack results into $OUT; once the
 #                 queue is done and >300 s are left, run the cmdbuf rows
 #   cmdbuf SECS   1-seed SAC bench rows: fresh vs segment resets (CB0_EXTRA), then the same row under
@@ -95,6 +98,16 @@ case $mode in
         setsid nohup python3 -m nfsac_jax $line > $L/par_$i.log 2>&1 < /dev/null &
     done
     sleep 5; monitor ;;
+  host)
+    mkdir -p $R/bench-host; nvidia-smi -L > $R/bench-host/device.txt 2>&1
+    hargs="--seeds 5 --steps ${HOST_STEPS:-1500} --warmup 300 --presets gym_hopper-sacnf-paper,gym_hopper-sac-paper"
+    echo "== host A (default XLA flags)"; date
+    timeout $(( secs / 2 - 10 )) python3 -m nfsac_jax bench host $hargs > $R/bench-host/default.json 2> $L/host-a.log
+    echo "rc $?"; cat $R/bench-host/default.json
+    echo "== host B (command buffers off)"; date
+    XLA_FLAGS=--xla_gpu_enable_command_buffer= timeout $(( $(left) - 20 )) python3 -m nfsac_jax bench host $hargs \
+      > $R/bench-host/cmdbuf-off.json 2> $L/host-b.log
+    echo "rc $?"; cat $R/bench-host/cmdbuf-off.json; pack ;;
   monitor) monitor ;;
   cmdbuf) cmdbuf; pack ;;
   bench64)
@@ -105,5 +118,5 @@ case $mode in
     timeout $(( secs - 20 )) python3 -m nfsac_jax bench gpu --env-counts "" --parts-seeds 1,64 --seeds 1,64 --nf-seeds "" \
       --rejax-seeds 64 --precision highest --eval-modes overlap --brax-steps 0 --out $R/parts64 > $L/parts64.log 2>&1
     echo "rc $?"; tail -40 $L/parts64.log; pack ;;
-  *) echo "job.sh: unknown mode $mode; allowed: train one par monitor cmdbuf bench64 parts64" >&2; exit 2 ;;
+  *) echo "job.sh: unknown mode $mode; allowed: train one par host monitor cmdbuf bench64 parts64" >&2; exit 2 ;;
 esac
