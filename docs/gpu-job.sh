@@ -35,7 +35,8 @@
 #                 (its JSON is the end of $L/par_N.log)
 #   host SECS     issue 22's host-runner measurement twice, side by side: `nfsac bench host` (5 seeds,
 #                 both gym_hopper paper presets, parts_ms) with XLA's default flags, then with its GPU
-#                 command buffers off (~2 min each on an H200); JSON in runs/bench-host/
+#                 command buffers off (~2 min each on an H200), then, if >150 s are left, the MJX paper
+#                 protocol on the same GPU (`bench gpu`, 1 env, 1 update per step); in runs/bench-host/
 #   monitor SECS  report progress until SECS are nearly used, pack results into $OUT; once the
 #                 queue is done and >300 s are left, run the cmdbuf rows
 #   cmdbuf SECS   1-seed SAC bench rows: fresh vs segment resets (CB0_EXTRA), then the same row under
@@ -107,7 +108,15 @@ case $mode in
     echo "== host B (command buffers off)"; date
     XLA_FLAGS=--xla_gpu_enable_command_buffer= timeout $(( $(left) - 20 )) python3 -m nfsac_jax bench host $hargs \
       > $R/bench-host/cmdbuf-off.json 2> $L/host-b.log
-    echo "rc $?"; cat $R/bench-host/cmdbuf-off.json; pack ;;
+    echo "rc $?"; cat $R/bench-host/cmdbuf-off.json
+    if [ $(left) -gt 150 ]; then  # the MJX paper protocol on the same GPU (1 env, 1 update of 256 per step)
+      echo "== MJX paper protocol (bench gpu)"; date
+      timeout $(( $(left) - 20 )) python3 -m nfsac_jax bench gpu --env hopper --num-envs 1 --batch 256 --updates 1 \
+        --iters 100 --seeds 5 --nf-seeds 5 --env-counts "" --skip-parts --rejax-seeds "" --brax-steps 0 \
+        --precision highest --eval-modes end --eval-episodes 1 --out $R/bench-host/mjx-paper > $L/host-mjx.log 2>&1
+      echo "rc $?"; tail -30 $L/host-mjx.log
+    fi
+    pack ;;
   monitor) monitor ;;
   cmdbuf) cmdbuf; pack ;;
   bench64)
