@@ -377,6 +377,9 @@ def benchmark(cfg: Config, steps: int, warmup: int = 300, probe: int = 200) -> d
     overlaps nothing either (each step waits for the previous call's actions), so its time per
     iteration is about the sum of the parts."""
     cfg = validate(cfg)
+    for name, value, least in (("steps", steps, 1), ("warmup", warmup, 0), ("probe", probe, 0)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < least:
+            raise ConfigError(name, f"expected an integer >= {least}, got {value!r}")
     hp, fns, train_envs, eval_envs = build(cfg)
     eval_envs.close()
     jax.config.update("jax_default_matmul_precision", cfg.matmul_precision)

@@ -222,6 +222,9 @@ def test_bench_host_times_the_training_step_and_its_parts():
     assert r["ms_per_iteration"] > 0 and 0 < r["host_env_step_share"] < 1
     assert set(r["parts_ms"]) == {"fetch", "host_env", "transfer", "call", "empty_call"}
     assert all(v > 0 for v in r["parts_ms"].values())
+    for field, bad in (("steps", dict(steps=0)), ("warmup", dict(steps=2, warmup=-1)), ("probe", dict(steps=2, probe=1.5))):
+        with pytest.raises(ConfigError, match=field):  # refused before anything is built
+            host_runner.benchmark(cfg, **bad)
 
 
 def test_bench_host_refuses_a_warmup_below_the_batch(capsys):
