@@ -251,16 +251,31 @@ def pack(obs, action, reward, final, terminal, nxt) -> np.ndarray:
     return np.concatenate([obs, action, reward[..., None], final, terminal[..., None], nxt], axis=-1, dtype=np.float32)
 
 
-def advance(fns: Compiled, envs: HostEnvs, state: HostState, obs, action, clock: Optional[dict] = None):
+PARTS = ("fetch", "host_env", "transfer", "call")  # a training step's parts, in order (benchmark's parts_ms)
+
+
+def advance(fns: Compiled, envs: HostEnvs, state: HostState, obs, action, clock: Optional[dict] = None,
+            wait: bool = False):
     """One training step of every seed: the host environments step on `action`, then the one jitted
     call (insert, update, next actions). -> (state, next actions, next obs, finished returns per
-    seed). `clock["host"]` (if given) accumulates the seconds spent in the environments."""
+    seed). `clock` (if given) accumulates the seconds of each of PARTS; only `fetch` and `host_env`
+    end where they are counted unless `wait` (then the transfer and the call are waited for too:
+    benchmark's probe; training never waits)."""
+    t0 = time.perf_counter()
     a = np.asarray(action)  # the step's one device-to-host transfer (waits for the previous call)
-    t = time.perf_counter()
+    t1 = time.perf_counter()
     final, reward, terminal, nxt, finished = envs.step(a)
+    t2 = time.perf_counter()
+    packed = jax.device_put(pack(obs, a, reward, final, terminal, nxt))
+    if wait:
+        packed.block_until_ready()
+    t3 = time.perf_counter()
+    state, action = fns.step(state, packed)
+    if wait:
+        action.block_until_ready()
     if clock is not None:
-        clock["host"] += time.perf_counter() - t
-    state, action = fns.step(state, jnp.asarray(pack(obs, a, reward, final, terminal, nxt)))
+        for name, dt in zip(PARTS, (t1 - t0, t2 - t1, t3 - t2, time.perf_counter() - t3)):
+            clock[name] += dt
     return state, action, nxt, finished
 
 
@@ -386,17 +401,17 @@ def benchmark(cfg: Config, steps: int, warmup: int = 300, probe: int = 200) -> d
     state = fns.init(seed_keys(cfg))
     obs = train_envs.reset(0)
     state, action = fns.first_action(state, jnp.asarray(obs))
-    clock = {"host": 0.0}
+    clock = dict.fromkeys(PARTS, 0.0)
     try:
         for _ in range(warmup):
             state, action, obs, _ = advance(fns, train_envs, state, obs, action)
         np.asarray(action)
-        clock["host"], t0 = 0.0, time.perf_counter()
+        t0 = time.perf_counter()
         for _ in range(steps):
             state, action, obs, _ = advance(fns, train_envs, state, obs, action, clock)
         np.asarray(action)
         wall = time.perf_counter() - t0
-        host_s, updates = clock["host"], int(np.asarray(state.updates)[0])
+        host_s, updates = clock["host_env"], int(np.asarray(state.updates)[0])
         parts = _probe(fns, train_envs, state, obs, action, min(probe, steps))  # takes the state (donated)
     finally:
         train_envs.close()
@@ -411,29 +426,18 @@ def benchmark(cfg: Config, steps: int, warmup: int = 300, probe: int = 200) -> d
 
 
 def _probe(fns: Compiled, envs: HostEnvs, state: HostState, obs, action, n: int) -> dict:
-    """benchmark's parts: n iterations of `advance`'s work, waiting after each part; ms per iteration."""
+    """benchmark's parts: n training steps waiting after each part, then an empty call that passes
+    the state; ms per iteration."""
     if n < 1:
         return {}
-    total = dict.fromkeys(("fetch", "host_env", "transfer", "call", "empty_call"), 0.0)
+    clock = dict.fromkeys(PARTS + ("empty_call",), 0.0)
     touch = jax.jit(lambda st: st, donate_argnums=0)
     state = touch(state)
     jax.block_until_ready(state)  # compiled before timing
     for _ in range(n):
+        state, action, obs, _ = advance(fns, envs, state, obs, action, clock, wait=True)
         t = time.perf_counter()
-        a = np.asarray(action)
-        t1 = time.perf_counter()
-        final, reward, terminal, nxt, _ = envs.step(a)
-        t2 = time.perf_counter()
-        dev = jax.device_put(pack(obs, a, reward, final, terminal, nxt))
-        dev.block_until_ready()
-        t3 = time.perf_counter()
-        state, action = fns.step(state, dev)
-        action.block_until_ready()
-        t4 = time.perf_counter()
         state = touch(state)
         jax.block_until_ready(state.env_steps)
-        t5 = time.perf_counter()
-        obs = nxt
-        for name, dt in zip(total, (t1 - t, t2 - t1, t3 - t2, t4 - t3, t5 - t4)):
-            total[name] += dt
-    return {name: round(1e3 * v / n, 4) for name, v in total.items()}
+        clock["empty_call"] += time.perf_counter() - t
+    return {name: round(1e3 * v / n, 4) for name, v in clock.items()}

@@ -25,11 +25,7 @@ def run(argv: list[str]) -> dict:
     p.add_argument("--warmup", type=int, default=300, help="iterations before timing (>= the batch size, so every timed step updates)")
     p.add_argument("--probe", type=int, default=200,
                    help="iterations after the timed ones with a wait after each part (parts_ms; 0: none)")
-    args = p.parse_args(argv)
-    if args.steps < 1:
-        raise ConfigError("steps", f"expected an integer >= 1, got {args.steps}")
-    if args.probe < 0:
-        raise ConfigError("probe", f"expected an integer >= 0, got {args.probe}")
+    args = p.parse_args(argv)  # steps and probe: host_runner.benchmark refuses them before building
     cfgs = []
     for name in args.presets.split(","):
         cfg = validate(resolve(name, seeds=args.seeds))
