@@ -341,7 +341,8 @@ def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bo
             ret, std = evaluate(eval_envs, fns.det_action, state.params["policy"], int(m["env_steps"][0]) // cfg.eval_every)
             timing["eval_s"] += time.perf_counter() - t_eval
             m = dict(m, eval_return=ret, eval_return_std=std, eval_env_steps=np.asarray(m["env_steps"]),
-                     train_return=np.array([float(np.mean(f)) if f else 0.0 for f in finished]))
+                     train_return=np.array([float(np.mean(f)) if f else 0.0 for f in finished]),
+                     train_episodes=np.array([len(f) for f in finished]))
             bad = first_nonfinite(m)
             if bad is not None:
                 raise NonFiniteError(bad[0], bad[1], bad[2], last_ckpt)

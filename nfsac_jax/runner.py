@@ -256,6 +256,8 @@ def rows_from_metrics(m: dict, seeds: int, wall_s: float, agents=None) -> list:
                "wall_s": round(wall_s, 3)}
         for name in ("eval_return", "eval_return_std", "train_return", *METRICS):
             row[name] = float(m[name][s])
+        if "train_episodes" in m and int(m["train_episodes"][s]) == 0:
+            row["train_return"] = ""  # no training episode ended in this segment: no mean, not 0
         row["eval_env_steps"] = int(m["eval_env_steps"][s])
         if row["eval_env_steps"] < 0:  # eval_mode overlap: no evaluation finished in this segment
             row["eval_return"] = row["eval_return_std"] = row["eval_env_steps"] = ""

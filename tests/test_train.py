@@ -165,3 +165,12 @@ def test_program_size_does_not_grow_with_updates_or_iterations():
     assert abs(a - b) < 0.001 * a, (a, b)
     a, b = size(eval_every=100, steps=200), size(eval_every=1000, steps=1000)
     assert abs(a - b) < 0.001 * a, (a, b)
+
+
+def test_train_return_is_empty_where_no_training_episode_ended():
+    # four_goals episodes last 20 steps; with one env and 10-step segments, every other segment
+    # ends none: its train_return must be empty, not a mean of 0 (seen on walker2d's 1000-step episodes).
+    result = run(tiny(seeds=1, steps=40, eval_every=10, start_steps=10, batch_size=8), progress=False)
+    got = [(r["env_steps"], r["train_return"] == "") for r in result.rows]
+    assert got == [(10, True), (20, False), (30, True), (40, False)]
+    assert all(np.isfinite(r["train_return"]) for r in result.rows if r["train_return"] != "")
