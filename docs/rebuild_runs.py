@@ -5,11 +5,13 @@
 
 For each `{preset}.csv` (a run's metrics.csv) this writes OUT/{preset}/ with
 - config.json: the preset resolved as `nfsac train --preset {preset}` would (the archived runs used
-  their presets unchanged), with `policy_params` added;
+  their presets unchanged), a run config as a run writes it (`nfsac_jax.load` reads it);
 - metrics.csv: the archived file;
+- policy.msgpack: `{preset}.policy.msgpack` beside the CSV if it was archived (then `nfsac analyse`
+  and `nfsac_jax.load` work on the folder);
 - summary.json: `{preset}.summary.json` beside the CSV if it was archived, else
   `tables.summary_from_metrics` (`runner.summarize` over the CSV's rows, as the run itself does),
-  with the wall time WALL_S if given (else NaN) and the `policy_params` of config.json.
+  with the wall time WALL_S if given (else NaN) and the preset's `policy_params`.
 Not part of the library; it reads only what a training run wrote. Bad input (a file that is not an
 archived {preset}.csv, an unknown preset, an OUT folder that already holds one of the presets) exits
 with a one-line error and code 2, and nothing that existed is overwritten.
@@ -49,14 +51,16 @@ def rebuild(out: str, csv_path: str, wall_s: float = math.nan) -> str:
     os.makedirs(folder)
     shutil.copyfile(csv_path, os.path.join(folder, "metrics.csv"))
     with open(os.path.join(folder, "config.json"), "w") as f:
-        json.dump(dict(cfg.to_dict(), policy_params=params), f, indent=2)
-    archived = csv_path[: -len(".csv")] + ".summary.json"
-    if os.path.exists(archived):
-        shutil.copyfile(archived, os.path.join(folder, "summary.json"))
+        json.dump(cfg.to_dict(), f, indent=2)
+    stem = csv_path[: -len(".csv")]
+    if os.path.exists(stem + ".policy.msgpack"):
+        shutil.copyfile(stem + ".policy.msgpack", os.path.join(folder, "policy.msgpack"))
+    if os.path.exists(stem + ".summary.json"):
+        shutil.copyfile(stem + ".summary.json", os.path.join(folder, "summary.json"))
     else:
         summary, _ = summary_from_metrics(folder, wall_s)
         with open(os.path.join(folder, "summary.json"), "w") as f:
-            json.dump(summary, f, indent=2)
+            json.dump(dict(summary, policy_params=params), f, indent=2)
     return folder
 
 

@@ -252,12 +252,21 @@ def _cmd_analyse(args) -> int:
             from nfsac_jax.structural import hint
 
             return _bad(f"run: {args.run!r} is not a finished run folder (no {need}){hint(args.run)}")
+    from nfsac_jax.runner import run_config
+
+    try:  # a config.json that is not a run's (e.g. hand-edited) is refused before anything compiles
+        cfg = run_config(args.run)
+    except (ValueError, FileNotFoundError) as err:
+        return _bad(str(err))
     seeds = None
     if args.seeds:
         try:
             seeds = [int(s) for s in args.seeds.split(",")]
         except ValueError:
             return _bad(f"seeds: expected comma-separated integers, got {args.seeds!r}")
+        wrong = [s for s in seeds if not 0 <= s < cfg.seeds]
+        if wrong:
+            return _bad(f"seeds: {wrong[0]} is not a seed of this run; allowed: 0 to {cfg.seeds - 1}")
     from nfsac_jax.shape import analyse_run
 
     result = analyse_run(args.run, seeds=seeds, n_gap_states=args.gap_states, n_gap_actions=args.gap_actions,

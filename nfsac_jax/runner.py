@@ -512,7 +512,7 @@ class Agent:
 _NOT_A_RUN = "not a run folder (nfsac_jax.train(..., out=...) writes config.json and policy.msgpack)"
 
 
-def _run_config(run_dir) -> Config:
+def run_config(run_dir) -> Config:
     """The config of a run folder; FileNotFoundError / ValueError naming run_dir when it is not one."""
     if isinstance(run_dir, bool) or not isinstance(run_dir, (str, os.PathLike)):
         raise ValueError(f"run_dir: expected the path of a run folder (str or os.PathLike), got "
@@ -541,7 +541,7 @@ def _run_config(run_dir) -> Config:
 
 def load_all(run_dir: str):
     """(Program, policy parameters of every seed, leaves with a leading seed axis) of a run folder."""
-    cfg = _run_config(run_dir)
+    cfg = run_config(run_dir)
     # a host task's policy is built from the task's sizes; its rollouts need the host runner
     program = Program(cfg, env=host_envs.spec(cfg.env, cfg.episode_length) if host_envs.is_host(cfg.env) else None)
     # shapes only (eval_shape: traced, never run): run eagerly under vmap the init took seconds
@@ -569,7 +569,7 @@ def load_all(run_dir: str):
 def load(run_dir: str, seed: int = 0, setting: int = 0) -> Agent:
     """The policy of `seed` (of sweep setting number `setting`, in the order of summary.json's
     "settings"; 0 for a plain run)."""
-    cfg = _run_config(run_dir)  # cheap checks first: no policy is built for a bad run_dir or seed
+    cfg = run_config(run_dir)  # cheap checks first: no policy is built for a bad run_dir or seed
     try:
         seed = _checks.check_int(seed, "seed", 0, cfg.seeds - 1)
     except ValueError as err:

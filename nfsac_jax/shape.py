@@ -39,10 +39,9 @@ def rollout_states(agent, key, n_states: int, episodes: int = 16):
 def analyse_run(run_dir: str, seeds=None, key: int = 0, n_gap_states: int = 500, n_gap_actions: int = 250,
                 n_kl_states: int = 1000, n_kl_samples: int = 500, ks=tuple(range(1, 11)), n_refs: int = 10,
                 figure: bool = True) -> dict:
-    from nfsac_jax.runner import atomic_write, load
+    from nfsac_jax.runner import atomic_write, load, run_config
 
-    with open(os.path.join(run_dir, "config.json")) as f:
-        cfg = json.load(f)
+    cfg = run_config(run_dir).to_dict()  # a bad folder fails here, before any seed is analysed
     seeds = range(cfg["seeds"]) if seeds is None else seeds
     per_seed, example = [], None
     for s in seeds:

@@ -68,7 +68,7 @@ def _summary_of(folder: str) -> dict:
 def summary_from_metrics(folder: str, wall_s: float = float("nan")) -> tuple[dict, int]:
     """(summary, step of the last evaluated policy) of a run folder from its config.json and
     metrics.csv alone: `runner.summarize` over the evaluations in the CSV (what the run writes as
-    summary.json when it finishes), with `policy_params` from config.json if it has them."""
+    summary.json when it finishes); `policy_params` None (a run counts them when it finishes)."""
     from nfsac_jax.plots import read_metrics
     from nfsac_jax.runner import summarize
 
@@ -90,9 +90,9 @@ def summary_from_metrics(folder: str, wall_s: float = float("nan")) -> tuple[dic
         from nfsac_jax.runner import summarize_sweep
 
         cfg = Config(seeds=int(config["seeds"]), sweep=tuple((n, tuple(v)) for n, v in config["sweep"].items()))
-        summary = dict(summarize_sweep(rows, cfg, wall_s), policy_params=config.get("policy_params"))
+        summary = dict(summarize_sweep(rows, cfg, wall_s), policy_params=None)
         return summary, evaluated
-    summary = dict(summarize(rows, int(config["seeds"]), wall_s=wall_s), policy_params=config.get("policy_params"))
+    summary = dict(summarize(rows, int(config["seeds"]), wall_s=wall_s), policy_params=None)
     return summary, evaluated
 
 

@@ -157,12 +157,12 @@ def render_run(run_dir: str, out: Optional[str] = None, seed: int = 0, episodes:
     import jax
 
     import envs
-    from nfsac_jax.runner import _run_config, load
+    from nfsac_jax.runner import run_config, load
 
     size = tuple(size)
     out = out or os.path.join(os.fspath(run_dir), f"seed{seed}.gif")
     _check(out, episodes, steps, size)
-    cfg = _run_config(run_dir)
+    cfg = run_config(run_dir)
     agent = load(run_dir, seed=seed)  # checks the folder and the seed
     env = envs.make(cfg.env, episode_length=cfg.episode_length)
     steps = steps or env.episode_length

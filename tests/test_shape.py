@@ -75,3 +75,15 @@ def test_training_kl_metric_and_analyse_command(tmp_path, capsys):
     assert result["policy_params"] < result["gaussian_sac_policy_params"]
     assert os.path.getsize(os.path.join(out, "analysis.png")) > 1000
     assert main(["analyse", str(tmp_path / "nope")]) == 2
+    capsys.readouterr()
+    assert main(["analyse", out, "--seeds", "0,2"]) == 2  # the run has seeds 0 and 1
+    assert capsys.readouterr().err.strip() == "nfsac: error: seeds: 2 is not a seed of this run; allowed: 0 to 1"
+    import shutil
+
+    edited = str(tmp_path / "edited")
+    shutil.copytree(out, edited)
+    cfg = json.load(open(os.path.join(edited, "config.json")))
+    json.dump(dict(cfg, policy_params=3871), open(os.path.join(edited, "config.json"), "w"))
+    assert main(["analyse", edited]) == 2  # a one-line error, not a traceback
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "not a run config (policy_params: unknown config field" in err

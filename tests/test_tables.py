@@ -145,11 +145,15 @@ def test_rebuild_runs_from_archived_csv_feeds_the_table(tmp_path):
         for s in range(5):
             for i in range(1, 4):
                 f.write(f"{s},{i * 10240},{100.0 * s + 10 * i if i > 1 else ''},{(i - 1) * 10240}\n")
+    (archive / "hopper-sac-fast.policy.msgpack").write_bytes(b"\x81policy")
     folder = rebuild_runs.rebuild(str(out), str(csv_path), wall_s=12.5)
     summary = json.load(open(os.path.join(folder, "summary.json")))
     assert summary["per_seed_max_eval_return"] == [30.0, 130.0, 230.0, 330.0, 430.0]
     assert summary["wall_s"] == 12.5 and summary["policy_params"] == 70_406
-    assert json.load(open(os.path.join(folder, "config.json")))["preset"] == "hopper-sac-fast"
+    from nfsac_jax.runner import run_config
+
+    assert run_config(folder).preset == "hopper-sac-fast"  # a run config, as nfsac_jax.load reads it
+    assert open(os.path.join(folder, "policy.msgpack"), "rb").read() == b"\x81policy"
     md, _, _ = build("mujoco", [str(out)], "fast")
     assert "| hopper | 230 +- 141 | - | - | - | - |" in md
     before = open(os.path.join(folder, "summary.json")).read()
