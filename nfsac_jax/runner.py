@@ -246,8 +246,14 @@ def _agent_fields(cfg: Config) -> list:
     return out
 
 
-def rows_from_metrics(m: dict, seeds: int, wall_s: float, agents=None) -> list:
-    """One row per agent; `agents` (`_agent_fields`) adds the swept columns, None: a plain run."""
+def unused_metrics(cfg: Config) -> tuple:
+    """The METRICS a config never computes, written as empty cells: `v_loss` without a V critic."""
+    return () if cfg.critic == "v" else ("v_loss",)
+
+
+def rows_from_metrics(m: dict, seeds: int, wall_s: float, agents=None, unused=()) -> list:
+    """One row per agent; `agents` (`_agent_fields`) adds the swept columns, None: a plain run;
+    `unused` (`unused_metrics`): columns left empty."""
     rows = []
     for a in range(len(agents) if agents else seeds):
         seed, point = (agents[a][0], sweep_lib.row_point(agents[a][1])) if agents else (a, {})
@@ -255,7 +261,7 @@ def rows_from_metrics(m: dict, seeds: int, wall_s: float, agents=None) -> list:
         row = {**point, "seed": seed, "env_steps": int(m["env_steps"][s]), "updates": int(m["updates"][s]),
                "wall_s": round(wall_s, 3)}
         for name in ("eval_return", "eval_return_std", "train_return", *METRICS):
-            row[name] = float(m[name][s])
+            row[name] = "" if name in unused else float(m[name][s])
         if "train_episodes" in m and int(m["train_episodes"][s]) == 0:
             row["train_return"] = ""  # no training episode ended in this segment: no mean, not 0
         row["eval_env_steps"] = int(m["eval_env_steps"][s])
@@ -424,7 +430,7 @@ def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bo
             seed, _, label = agents[bad[1]]
             raise NonFiniteError(bad[0], seed, bad[2], last_ckpt, label)
         done_steps = int(m["env_steps"][0])
-        rows.extend(rows_from_metrics(m, cfg.seeds, wall(), agents if swept else None))
+        rows.extend(rows_from_metrics(m, cfg.seeds, wall(), agents if swept else None, unused_metrics(cfg)))
         returns = np.asarray(m["eval_return"])
         bar.update(done_steps, float(returns.mean()), float(returns.std()), wall())
         if out is not None:

@@ -133,6 +133,7 @@ def test_runner_matches_pure_train():
     _, m = jax.jit(jax.vmap(make_train(cfg)))(seed_keys(cfg))
     last = [r["eval_return"] for r in result.rows if r["env_steps"] == cfg.steps]
     np.testing.assert_allclose(last, m["eval_return"][:, -1], rtol=1e-5, atol=1e-5)
+    assert all(r["v_loss"] == "" for r in result.rows)  # twin Q critics: no V network, no V loss
 
 
 def test_load_agent_acts(tmp_path):
@@ -170,7 +171,9 @@ def test_program_size_does_not_grow_with_updates_or_iterations():
 def test_train_return_is_empty_where_no_training_episode_ended():
     # four_goals episodes last 20 steps; with one env and 10-step segments, every other segment
     # ends none: its train_return must be empty, not a mean of 0 (seen on walker2d's 1000-step episodes).
-    result = run(tiny(seeds=1, steps=40, eval_every=10, start_steps=10, batch_size=8), progress=False)
+    # The paper's V critic (critic v) here, so its V loss is written (test_runner_matches_pure_train: empty without).
+    result = run(tiny(seeds=1, steps=40, eval_every=10, start_steps=10, batch_size=8, critic="v"), progress=False)
     got = [(r["env_steps"], r["train_return"] == "") for r in result.rows]
     assert got == [(10, True), (20, False), (30, True), (40, False)]
     assert all(np.isfinite(r["train_return"]) for r in result.rows if r["train_return"] != "")
+    assert all(np.isfinite(r["v_loss"]) and r["v_loss"] > 0 for r in result.rows)
