@@ -28,7 +28,9 @@
 #                 then, here: nfsac brax-sac --merge S0 S1 S2 --out runs/mujoco/hopper-brax_sac-gpu
 #                 Measured 2026-12-17 (one H100, hopper-sacnf-gpu alone): 1,672 env steps/s per seed,
 #                 ~11 min for the 5-seed 1M-step run, longer than one call: follow `par` at once with
-#                 `monitor 560` calls on the warm machine until the runs are done (runs.tgz each time)
+#                 `monitor 560` calls on the warm machine until the runs are done (runs.tgz each time).
+#                 On one H200 (2026-12-21): 570 s (hopper SAC), 698 s (hopper SAC-NF), 754 s (walker2d
+#                 SAC-NF) each, alone on the card; `par 560` then `monitor 300` covers one run
 #                 The host-runner measurement (issue 22; wheels: add gymnasium==1.3.0
 #                 farama-notifications==0.0.4 to wheels.sh), as its own PAR line:
 #                   bench host --seeds 5 --steps 1500 --warmup 300 --presets gym_hopper-sacnf-paper,gym_hopper-sac-paper
