@@ -13,7 +13,10 @@ DEFAULT_PRESETS = {}
 for _task, _gym in IDS.items():
     _nf, _steps = TASKS[_task]
     for _agent, _values in {"sac": SAC, "sacnf": _nf, "td3": TD3}.items():
+        # optimizer_layout flat: the same Adam on one vector per group (tests/test_optimizer.py), so
+        # the per-step jitted call passes ~56 arrays, not ~100; each costs host dispatch time
+        # (docs/BENCHMARKS.md, host tasks)
         PRESETS[f"gym_{_task}-{_agent}-paper"] = dict(
-            COMMON, **PROTOCOLS["paper"], **_values, env=f"gym:{_gym}-v5", steps=_steps)
+            COMMON, **PROTOCOLS["paper"], **_values, env=f"gym:{_gym}-v5", steps=_steps, optimizer_layout="flat")
     for _v in ("v5", "v4"):
         DEFAULT_PRESETS[f"gym:{_gym}-{_v}"] = f"gym_{_task}-sacnf-paper"

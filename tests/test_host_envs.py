@@ -154,13 +154,14 @@ def test_termination_is_stored_as_terminal(stored):
 def test_resume_restores_agent_replay_and_counters(tmp_path):
     from nfsac_jax import host_runner
 
-    cfg = validate(resolve(None, **dict(TINY, out=str(tmp_path / "run"), seeds=1)))
+    # the gym presets' optimizer layout (flat: one Adam vector per group) is what is checkpointed
+    cfg = validate(resolve(None, **dict(TINY, out=str(tmp_path / "run"), seeds=1, optimizer_layout="flat")))
     first = host_runner.run(cfg, progress=False)
     restored, meta = host_runner.restore(cfg)
     assert meta["env_steps"] == 200
     for a, b in zip(jax.tree_util.tree_leaves(first.state), jax.tree_util.tree_leaves(restored)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
-    longer = validate(resolve(None, **dict(TINY, out=str(tmp_path / "run"), seeds=1, steps=300)))
+    longer = validate(resolve(None, **dict(TINY, out=str(tmp_path / "run"), seeds=1, steps=300, optimizer_layout="flat")))
     second = host_runner.run(longer, resume=True, progress=False)
     assert [r["env_steps"] for r in second.rows] == [100, 200, 300]
     assert int(np.asarray(second.state.env_steps)[0]) == 300
