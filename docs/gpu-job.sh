@@ -36,7 +36,8 @@
 #                   bench host --seeds 5 --steps 1500 --warmup 300 --presets gym_hopper-sacnf-paper,gym_hopper-sac-paper
 #                 (its JSON is the end of $L/par_N.log)
 #   host SECS     issue 22's host-runner measurement twice, side by side: `nfsac bench host` (5 seeds,
-#                 both gym_hopper paper presets, parts_ms) with XLA's default flags, then with its GPU
+#                 both gym_hopper paper presets, each with the flat and the per-leaf Adam, parts_ms)
+#                 with XLA's default flags, then with its GPU
 #                 command buffers off (~2 min each on an H200), then, if >150 s are left, the MJX paper
 #                 protocol on the same GPU (`bench gpu`, 1 env, 1 update per step); in runs/bench-host/
 #   monitor SECS  report progress until SECS are nearly used, pack results into $OUT; once the
@@ -103,7 +104,7 @@ case $mode in
     sleep 5; monitor ;;
   host)
     mkdir -p $R/bench-host; nvidia-smi -L > $R/bench-host/device.txt 2>&1
-    hargs="--seeds 5 --steps ${HOST_STEPS:-1500} --warmup 300 --presets gym_hopper-sacnf-paper,gym_hopper-sac-paper"
+    hargs="--seeds 5 --steps ${HOST_STEPS:-1500} --warmup 300 --presets gym_hopper-sacnf-paper,gym_hopper-sac-paper --optimizer-layouts flat,per_leaf"
     echo "== host A (default XLA flags)"; date
     timeout $(( secs / 2 - 10 )) python3 -m nfsac_jax bench host $hargs > $R/bench-host/default.json 2> $L/host-a.log
     echo "rc $?"; cat $R/bench-host/default.json

@@ -235,3 +235,25 @@ def test_bench_host_refuses_a_warmup_below_the_batch(capsys):
     assert exit_code(main, ["bench", "host", "--probe", "-1"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "probe" in err and ">= 0" in err
+    assert exit_code(main, ["bench", "host", "--optimizer-layouts", "flat,leafy"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "optimizer_layout" in err and "per_leaf" in err and "leafy" in err
+
+
+def test_bench_host_rows_per_optimizer_layout(monkeypatch):
+    # the expansion into rows (the timing itself: test_bench_host_times_the_training_step_and_its_parts)
+    from nfsac_jax import host_runner
+    from nfsac_jax.bench import host as bench_host
+
+    timed = []
+    monkeypatch.setattr(host_runner, "benchmark", lambda cfg, **kw: timed.append((cfg.preset, cfg.optimizer_layout, cfg.seeds))
+                        or {"iterations_per_s": 100.0})
+    out = bench_host.run(["--presets", "gym_hopper-sac-paper,gym_hopper-sacnf-paper", "--seeds", "3",
+                          "--optimizer-layouts", "flat,per_leaf"])
+    assert list(out["rows"]) == [f"gym_hopper-{a}-paper optimizer_layout={lay}" for a in ("sac", "sacnf")
+                                 for lay in ("flat", "per_leaf")]
+    assert timed == [(f"gym_hopper-{a}-paper", lay, 3) for a in ("sac", "sacnf") for lay in ("flat", "per_leaf")]
+    assert out["rows"]["gym_hopper-sac-paper optimizer_layout=flat"]["hours_per_1m_steps"] == 2.78
+    timed.clear()
+    assert list(bench_host.run(["--presets", "gym_hopper-sac-paper"])["rows"]) == ["gym_hopper-sac-paper"]
+    assert timed == [("gym_hopper-sac-paper", "flat", 5)]  # the preset's own layout

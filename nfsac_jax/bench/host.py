@@ -25,13 +25,18 @@ def run(argv: list[str]) -> dict:
     p.add_argument("--warmup", type=int, default=300, help="iterations before timing (>= the batch size, so every timed step updates)")
     p.add_argument("--probe", type=int, default=200,
                    help="iterations after the timed ones with a wait after each part (parts_ms; 0: none)")
+    p.add_argument("--optimizer-layouts", default="",
+                   help="comma-separated, e.g. flat,per_leaf: each preset once per layout, side by side "
+                        "(default: the preset's own; the gym presets use flat)")
     args = p.parse_args(argv)  # steps and probe: host_runner.benchmark refuses them before building
     cfgs = []
+    layouts = [x for x in args.optimizer_layouts.split(",") if x] or [None]
     for name in args.presets.split(","):
-        cfg = validate(resolve(name, seeds=args.seeds))
-        if args.warmup < cfg.batch_size:
-            raise ConfigError("warmup", f"expected >= the batch size {cfg.batch_size} (so timed steps update), got {args.warmup}")
-        cfgs.append((name, cfg))
+        for layout in layouts:
+            cfg = validate(resolve(name, seeds=args.seeds, **({"optimizer_layout": layout} if layout else {})))
+            if args.warmup < cfg.batch_size:
+                raise ConfigError("warmup", f"expected >= the batch size {cfg.batch_size} (so timed steps update), got {args.warmup}")
+            cfgs.append((f"{name} optimizer_layout={layout}" if layout else name, cfg))
     rows = {}
     for name, cfg in cfgs:
         r = host_runner.benchmark(cfg, steps=args.steps, warmup=args.warmup, probe=args.probe)
