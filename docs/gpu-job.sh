@@ -35,11 +35,11 @@
 #                 farama-notifications==0.0.4 to wheels.sh), as its own PAR line:
 #                   bench host --seeds 5 --steps 1500 --warmup 300 --presets gym_hopper-sacnf-paper,gym_hopper-sac-paper
 #                 (its JSON is the end of $L/par_N.log)
-#   host SECS     issue 22's host-runner measurement twice, side by side: `nfsac bench host` (5 seeds,
-#                 both gym_hopper paper presets, each with the flat and the per-leaf Adam, parts_ms)
-#                 with XLA's default flags, then with its GPU
-#                 command buffers off (~2 min each on an H200), then, if >150 s are left, the MJX paper
-#                 protocol on the same GPU (`bench gpu`, 1 env, 1 update per step); in runs/bench-host/
+#   host SECS     issue 22's host-runner measurement: `nfsac bench host` (5 seeds, both gym_hopper
+#                 paper presets, each with the flat and the per-leaf Adam side by side, parts_ms; ~2 min
+#                 on an H200), then, if >150 s are left, the MJX paper protocol on the same GPU (`bench
+#                 gpu`, 1 env, 1 update per step); in runs/bench-host/. (XLA's command buffers on/off
+#                 was measured 2026-12-21, no difference: docs/BENCHMARKS.md.)
 #   monitor SECS  report progress until SECS are nearly used, pack results into $OUT; once the
 #                 queue is done and >300 s are left, run the cmdbuf rows
 #   cmdbuf SECS   1-seed SAC bench rows: fresh vs segment resets (CB0_EXTRA), then the same row under
@@ -105,13 +105,9 @@ case $mode in
   host)
     mkdir -p $R/bench-host; nvidia-smi -L > $R/bench-host/device.txt 2>&1
     hargs="--seeds 5 --steps ${HOST_STEPS:-1500} --warmup 300 --presets gym_hopper-sacnf-paper,gym_hopper-sac-paper --optimizer-layouts flat,per_leaf"
-    echo "== host A (default XLA flags)"; date
-    timeout $(( secs / 2 - 10 )) python3 -m nfsac_jax bench host $hargs > $R/bench-host/default.json 2> $L/host-a.log
-    echo "rc $?"; cat $R/bench-host/default.json
-    echo "== host B (command buffers off)"; date
-    XLA_FLAGS=--xla_gpu_enable_command_buffer= timeout $(( $(left) - 20 )) python3 -m nfsac_jax bench host $hargs \
-      > $R/bench-host/cmdbuf-off.json 2> $L/host-b.log
-    echo "rc $?"; cat $R/bench-host/cmdbuf-off.json
+    echo "== host runner (flat and per-leaf Adam)"; date
+    timeout $(( $(left) - 20 )) python3 -m nfsac_jax bench host $hargs > $R/bench-host/layouts.json 2> $L/host-a.log
+    echo "rc $?"; cat $R/bench-host/layouts.json
     if [ $(left) -gt 150 ]; then  # the MJX paper protocol on the same GPU (1 env, 1 update of 256 per step)
       echo "== MJX paper protocol (bench gpu)"; date
       timeout $(( $(left) - 20 )) python3 -m nfsac_jax bench gpu --env hopper --num-envs 1 --batch 256 --updates 1 \
