@@ -137,6 +137,7 @@ class HostProgram:
         kl = (self.program.shape_kl(state.params["policy"], state.replay, k_kl) if analyse
               else jnp.asarray(jnp.nan, jnp.float32))
         out.update(env_steps=state.env_steps, updates=state.updates, nonfinite=state.nonfinite, kl_to_gaussian=kl,
+                   update_iters=state.ready_iters,
                    params_finite=jnp.all(jnp.stack([jnp.all(jnp.isfinite(x))
                                                     for x in jax.tree_util.tree_leaves(state.params)])))
         state = state.replace(key=key, sums=jnp.zeros_like(state.sums), ready_iters=jnp.zeros_like(state.ready_iters))

@@ -260,8 +260,10 @@ def rows_from_metrics(m: dict, seeds: int, wall_s: float, agents=None, unused=()
         s = a
         row = {**point, "seed": seed, "env_steps": int(m["env_steps"][s]), "updates": int(m["updates"][s]),
                "wall_s": round(wall_s, 3)}
+        # training metrics are means over the segment's updates: none before the replay holds a batch
+        idle = "update_iters" in m and float(m["update_iters"][s]) == 0
         for name in ("eval_return", "eval_return_std", "train_return", *METRICS):
-            row[name] = "" if name in unused else float(m[name][s])
+            row[name] = "" if name in unused or (idle and name in METRICS) else float(m[name][s])
         if "train_episodes" in m and int(m["train_episodes"][s]) == 0:
             row["train_return"] = ""  # no training episode ended in this segment: no mean, not 0
         row["eval_env_steps"] = int(m["eval_env_steps"][s])

@@ -541,6 +541,7 @@ class Program:
             kl_to_gaussian=kl,
             train_return=jnp.sum(m["finished_sum"]) / jnp.maximum(jnp.sum(m["finished_count"]), 1.0),
             train_episodes=jnp.sum(m["finished_count"]),
+            update_iters=jnp.sum(ready),
             params_finite=jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(state.params)])),
             nonfinite=state.nonfinite,
         )

@@ -30,6 +30,9 @@ def evals(rows):
     return out
 
 
+SEGMENT_ROWS = BASE["steps"] // BASE["eval_every"] * BASE["seeds"]  # then the drained evaluations' rows
+
+
 @pytest.fixture(scope="module")
 def both():
     return run(cfg(), progress=False), run(cfg(eval_mode="overlap"), progress=False)
@@ -49,23 +52,28 @@ def test_overlap_reports_the_same_evaluations_as_end(both):
 
 def test_overlap_leaves_training_unchanged(both):
     end, over = both
-    seg = lambda rows: [(r["seed"], r["env_steps"], r["q_loss"], r["pi_loss"]) for r in rows if r["q_loss"] != ""]
+    seg = lambda rows: [(r["seed"], r["env_steps"], r["q_loss"], r["pi_loss"]) for r in rows[:SEGMENT_ROWS]]
     a, b = seg(end.rows), seg(over.rows)
     assert len(a) == len(b) == 24
+    assert [x[:2] for x in a if x[2] == ""] == [(0, 10), (1, 10)]  # batch 16: no update in 10 steps
     for x, y in zip(a, b):
         assert x[:2] == y[:2]
-        np.testing.assert_allclose(x[2:], y[2:], rtol=1e-5, atol=1e-6)
+        if x[2] == "":
+            assert x[2:] == y[2:] == ("", "")
+        else:
+            np.testing.assert_allclose(x[2:], y[2:], rtol=1e-5, atol=1e-6)
 
 
 def test_overlap_reports_late_and_drains_at_the_end(both):
     _, over = both
     rows = over.rows
-    segment_rows = [r for r in rows if r["q_loss"] != ""]
+    segment_rows = rows[:SEGMENT_ROWS]
     # the first cohort (policy at step 10) finishes 2 segments later, at step 30
     first = [r for r in segment_rows if r["eval_return"] != ""][0]
     assert (first["env_steps"], first["eval_env_steps"]) == (30, 10)
     assert all(r["eval_return"] == "" for r in segment_rows if r["env_steps"] < 30)
-    drained = [r for r in rows if r["q_loss"] == ""]
+    drained = rows[SEGMENT_ROWS:]
+    assert all(r["q_loss"] == "" and r["train_return"] == "" for r in drained)  # no training in them
     assert sorted({r["eval_env_steps"] for r in drained}) == [110, 120]
     assert all(r["env_steps"] == 120 for r in drained)
 

@@ -172,8 +172,11 @@ def test_train_return_is_empty_where_no_training_episode_ended():
     # four_goals episodes last 20 steps; with one env and 10-step segments, every other segment
     # ends none: its train_return must be empty, not a mean of 0 (seen on walker2d's 1000-step episodes).
     # The paper's V critic (critic v) here, so its V loss is written (test_runner_matches_pure_train: empty without).
-    result = run(tiny(seeds=1, steps=40, eval_every=10, start_steps=10, batch_size=8, critic="v"), progress=False)
+    # Batch 16: the first segment (10 steps) has no update, so it has no training metrics either.
+    result = run(tiny(seeds=1, steps=40, eval_every=10, start_steps=10, batch_size=16, critic="v"), progress=False)
     got = [(r["env_steps"], r["train_return"] == "") for r in result.rows]
     assert got == [(10, True), (20, False), (30, True), (40, False)]
     assert all(np.isfinite(r["train_return"]) for r in result.rows if r["train_return"] != "")
-    assert all(np.isfinite(r["v_loss"]) and r["v_loss"] > 0 for r in result.rows)
+    first, *later = result.rows
+    assert first["updates"] == 0 and all(first[k] == "" for k in ("q_loss", "pi_loss", "v_loss", "alpha", "entropy"))
+    assert all(np.isfinite(r["v_loss"]) and r["v_loss"] > 0 and r["alpha"] > 0 for r in later)
