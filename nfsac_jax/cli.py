@@ -247,14 +247,9 @@ def _cmd_analyse(args) -> int:
     for name in ("gap_states", "gap_actions", "kl_states", "kl_samples"):
         if getattr(args, name) < 1:
             return _bad(f"{name}: must be an integer >= 1, got {getattr(args, name)}")
-    for need in ("config.json", "policy.msgpack"):
-        if not os.path.isfile(os.path.join(args.run, need)):
-            from nfsac_jax.structural import hint
-
-            return _bad(f"run: {args.run!r} is not a finished run folder (no {need}){hint(args.run)}")
     from nfsac_jax.runner import run_config
 
-    try:  # a config.json that is not a run's (e.g. hand-edited) is refused before anything compiles
+    try:  # no folder, no policy, a config.json that is not a run's: refused before anything compiles
         cfg = run_config(args.run)
     except (ValueError, FileNotFoundError) as err:
         return _bad(str(err))

@@ -38,7 +38,7 @@ from nfsac_jax import replay as replay_lib
 from nfsac_jax.analysis import count_params
 from nfsac_jax.config import Config, ConfigError, validate
 from nfsac_jax.runner import (NonFiniteError, Progress, Result, atomic_write, check_memory, csv_text, first_nonfinite,
-                              prepare_out, rows_from_metrics, save_policy, summarize, unused_metrics)
+                              prepare_out, rows_from_metrics, save_policy, summarize)
 from nfsac_jax.tensorboard import write_run as write_tensorboard
 from nfsac_jax.trainer import METRICS, WATCHED, Program, seed_keys
 
@@ -348,7 +348,7 @@ def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bo
             if bad is not None:
                 raise NonFiniteError(bad[0], bad[1], bad[2], last_ckpt)
             done_steps = int(m["env_steps"][0])
-            rows.extend(rows_from_metrics(m, cfg.seeds, wall(), unused=unused_metrics(cfg)))
+            rows.extend(rows_from_metrics(m, cfg, wall()))
             bar.update(done_steps, float(ret.mean()), float(ret.std()), wall())
             if out is not None:
                 atomic_write(os.path.join(out, "metrics.csv"), csv_text(rows))

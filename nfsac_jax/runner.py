@@ -246,16 +246,13 @@ def _agent_fields(cfg: Config) -> list:
     return out
 
 
-def unused_metrics(cfg: Config) -> tuple:
-    """The METRICS a config never computes, written as empty cells: `v_loss` without a V critic."""
-    return () if cfg.critic == "v" else ("v_loss",)
-
-
-def rows_from_metrics(m: dict, seeds: int, wall_s: float, agents=None, unused=()) -> list:
-    """One row per agent; `agents` (`_agent_fields`) adds the swept columns, None: a plain run;
-    `unused` (`unused_metrics`): columns left empty."""
+def rows_from_metrics(m: dict, cfg: Config, wall_s: float, agents=None) -> list:
+    """One row per agent; `agents` (`_agent_fields`) adds the swept columns, None: a plain run.
+    Cells with no value are empty: `v_loss` without a V critic, the training metrics of a segment
+    without an update, `train_return` of a segment in which no training episode ended."""
+    unused = () if cfg.critic == "v" else ("v_loss",)
     rows = []
-    for a in range(len(agents) if agents else seeds):
+    for a in range(len(agents) if agents else cfg.seeds):
         seed, point = (agents[a][0], sweep_lib.row_point(agents[a][1])) if agents else (a, {})
         s = a
         row = {**point, "seed": seed, "env_steps": int(m["env_steps"][s]), "updates": int(m["updates"][s]),
@@ -432,7 +429,7 @@ def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bo
             seed, _, label = agents[bad[1]]
             raise NonFiniteError(bad[0], seed, bad[2], last_ckpt, label)
         done_steps = int(m["env_steps"][0])
-        rows.extend(rows_from_metrics(m, cfg.seeds, wall(), agents if swept else None, unused_metrics(cfg)))
+        rows.extend(rows_from_metrics(m, cfg, wall(), agents if swept else None))
         returns = np.asarray(m["eval_return"])
         bar.update(done_steps, float(returns.mean()), float(returns.std()), wall())
         if out is not None:

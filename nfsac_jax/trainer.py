@@ -530,7 +530,8 @@ class Program:
         else:  # off: not even compiled (a branch not taken still reserves its memory)
             kl = jnp.asarray(jnp.nan, jnp.float32)
         ready = m["ready"]
-        denom = jnp.maximum(jnp.sum(ready), 1.0)
+        update_iters = jnp.sum(ready)
+        denom = jnp.maximum(update_iters, 1.0)
         out = {name: jnp.sum(m[name] * ready) / denom for name in METRICS}
         out.update(
             env_steps=state.env_steps,
@@ -541,7 +542,7 @@ class Program:
             kl_to_gaussian=kl,
             train_return=jnp.sum(m["finished_sum"]) / jnp.maximum(jnp.sum(m["finished_count"]), 1.0),
             train_episodes=jnp.sum(m["finished_count"]),
-            update_iters=jnp.sum(ready),
+            update_iters=update_iters,
             params_finite=jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree_util.tree_leaves(state.params)])),
             nonfinite=state.nonfinite,
         )
