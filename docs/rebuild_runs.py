@@ -3,7 +3,8 @@
 
     python docs/rebuild_runs.py OUT ARCHIVED.csv[:WALL_S] ...
 
-For each `{preset}.csv` (a run's metrics.csv) this writes OUT/{preset}/ with
+For each `{preset}.csv` (a run's metrics.csv), or `{preset}.partial-{N}k.csv` (the metrics.csv of a run
+stopped at N thousand steps), this writes OUT/{preset}/ with
 - config.json: the preset resolved as `nfsac train --preset {preset}` would (the archived runs used
   their presets unchanged), a run config as a run writes it (`nfsac_jax.load` reads it);
 - metrics.csv: the archived file;
@@ -11,7 +12,8 @@ For each `{preset}.csv` (a run's metrics.csv) this writes OUT/{preset}/ with
   and `nfsac_jax.load` work on the folder);
 - summary.json: `{preset}.summary.json` beside the CSV if it was archived, else
   `tables.summary_from_metrics` (`runner.summarize` over the CSV's rows, as the run itself does),
-  with the wall time WALL_S if given (else NaN) and the preset's `policy_params`.
+  with the wall time WALL_S if given (else NaN) and the preset's `policy_params`; none for a partial
+  CSV, so that `nfsac table` marks its cell unfinished with the steps trained.
 Not part of the library; it reads only what a training run wrote. Bad input (a file that is not an
 archived {preset}.csv, an unknown preset, an OUT folder that already holds one of the presets) exits
 with a one-line error and code 2, and nothing that existed is overwritten.
@@ -31,6 +33,10 @@ def _preset_of(out: str, csv_path: str) -> tuple[str, str]:
     from nfsac_jax.config import resolve
 
     preset = os.path.basename(csv_path)[: -len(".csv")]
+    preset, partial, steps = preset.partition(".partial-")
+    if partial and not (steps.endswith("k") and steps[:-1].isdigit()):
+        raise ValueError(f"ARCHIVED: {csv_path!r}: a partial run is named {{preset}}.partial-{{N}}k.csv, "
+                         f"N its thousands of steps")
     folder = os.path.join(out, preset)
     if os.path.exists(folder):
         raise FileExistsError(f"out: {folder} exists; give an OUT folder without it")
@@ -52,7 +58,9 @@ def rebuild(out: str, csv_path: str, wall_s: float = math.nan) -> str:
     shutil.copyfile(csv_path, os.path.join(folder, "metrics.csv"))
     with open(os.path.join(folder, "config.json"), "w") as f:
         json.dump(cfg.to_dict(), f, indent=2)
-    stem = csv_path[: -len(".csv")]
+    stem = os.path.join(os.path.dirname(csv_path), preset)
+    if ".partial-" in os.path.basename(csv_path):
+        return folder  # no summary: the table reads the unfinished run's metrics.csv
     if os.path.exists(stem + ".policy.msgpack"):
         shutil.copyfile(stem + ".policy.msgpack", os.path.join(folder, "policy.msgpack"))
     if os.path.exists(stem + ".summary.json"):

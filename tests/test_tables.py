@@ -166,6 +166,20 @@ def test_rebuild_runs_from_archived_csv_feeds_the_table(tmp_path):
     assert rebuild_runs.main([str(tmp_path / "out2"), str(archive / "missing.csv")]) == 2
     assert rebuild_runs.main([str(tmp_path / "out2"), str(csv_path), str(bad)]) == 2  # checked before writing
     assert not (tmp_path / "out2").exists()
+    # a run stopped early, archived as {preset}.partial-{N}k.csv beside a finished run's files: its
+    # folder gets no summary (not the finished run's), so the table marks the cell unfinished
+    (archive / "hopper-sac-fast.summary.json").write_text(before)
+    partial = archive / "hopper-sac-fast.partial-31k.csv"
+    partial.write_text(csv_path.read_text())
+    assert rebuild_runs.main([str(tmp_path / "out3"), str(partial)]) == 0
+    folder = tmp_path / "out3" / "hopper-sac-fast"
+    assert sorted(os.listdir(folder)) == ["config.json", "metrics.csv"]
+    md, _, _ = build("mujoco", [str(tmp_path / "out3")], "fast")
+    assert "| hopper | 230 +- 141 (unfinished: 31k steps" in md
+    odd = archive / "hopper-sac-fast.partial-soon.csv"
+    odd.write_text(csv_path.read_text())
+    assert rebuild_runs.main([str(tmp_path / "out4"), str(odd)]) == 2
+    assert not (tmp_path / "out4").exists()
 
 
 def test_sweep_run_is_tabled_and_drawn_per_setting(tmp_path):
