@@ -30,7 +30,10 @@
 #                 ~11 min for the 5-seed 1M-step run, longer than one call: follow `par` at once with
 #                 `monitor 560` calls on the warm machine until the runs are done (runs.tgz each time).
 #                 On one H200 (2026-12-21): 570 s (hopper SAC), 698 s (hopper SAC-NF), 754 s (walker2d
-#                 SAC-NF) each, alone on the card; `par 560` then `monitor 300` covers one run
+#                 SAC-NF) each, alone on the card; `par 560` then `monitor 300` covers one run.
+#                 Two PAR lines on one card do not train faster together than one alone (2026-12-22,
+#                 H200: ~7,400 env steps/s for walker2d SAC + halfcheetah SAC-NF against 8,300/s for
+#                 walker2d SAC alone), so give each call one training run.
 #                 The host-runner measurement (issue 22; wheels: add gymnasium==1.3.0
 #                 farama-notifications==0.0.4 to wheels.sh), as its own PAR line:
 #                   bench host --seeds 5 --steps 1500 --warmup 300 --presets gym_hopper-sacnf-paper,gym_hopper-sac-paper
