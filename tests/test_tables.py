@@ -211,3 +211,44 @@ def test_sweep_run_is_tabled_and_drawn_per_setting(tmp_path):
     assert [label.split("(")[1].split(",")[:2] for label, *_ in series] == \
         [["hopper-sac-fast", " alpha=0.1"], ["hopper-sac-fast", " alpha=0.2"]]
     assert series[1][2][-1] == pytest.approx(3200.0)  # mean of that setting's seeds only
+
+
+def test_learning_speed_areas_steps_to_thresholds_and_refusals(tmp_path, capsys):
+    # docs/learning_speed.py: per seed the mean evaluation return and the first evaluated policy's
+    # steps at or above each threshold; a seed that never reaches one is counted, not averaged
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "learning_speed", os.path.join(os.path.dirname(__file__), "..", "docs", "learning_speed.py"))
+    learning_speed = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(learning_speed)
+
+    def write(name, curves):
+        path = tmp_path / name
+        with open(path, "w") as f:
+            f.write("seed,env_steps,eval_return,eval_env_steps,train_return\n")
+            for s, curve in enumerate(curves):
+                for i, r in enumerate(curve):
+                    f.write(f"{s},{(i + 2) * 10_000},{r},{(i + 1) * 10_000},1.0\n")
+                f.write(f"{s},{(len(curve) + 2) * 10_000},,,2.0\n")  # a row without an evaluation
+        return str(path)
+
+    a = write("a.csv", [[0, 10, 20, 30], [0, 0, 10, 20], [10, 20, 30, 40]])
+    b = write("b.csv", [[0, 30, 30, 30], [10, 30, 40, 40], [0, 0, 0, 5]])
+    s = learning_speed.speed(a, [10, 30])
+    assert s["area"] == [15.0, 7.5, 25.0]
+    assert s["steps"] == {10: [20_000, 30_000, 10_000], 30: [40_000, None, 30_000]}
+    md = learning_speed.table(a, b, [10, 30])
+    assert md.splitlines()[2] == "| a | 16 +- 7 | 20k +- 8k | 35k +- 5k (1 never) |"
+    assert md.splitlines()[3] == "| b | 18 +- 12 | 15k +- 5k (1 never) | 20k +- 0k (1 never) |"
+    # the thresholds some seed never reached get no rank test; the areas always do
+    assert "area: Welch p = " in md and "steps to 10:" not in md
+    assert learning_speed.main(["10,30", a, a]) == 0
+    assert "Mann-Whitney p = 1.00 (a against a)" in capsys.readouterr().out
+    assert learning_speed.main(["10,x", a, b]) == 2
+    assert "THRESHOLDS" in capsys.readouterr().err
+    assert learning_speed.main(["10", a, str(tmp_path / "missing.csv")]) == 2
+    bad = tmp_path / "bad.csv"
+    bad.write_text("seed,env_steps,train_return\n0,1000,1.0\n")
+    assert learning_speed.main(["10", a, str(bad)]) == 2
+    assert "not a metrics.csv" in capsys.readouterr().err
