@@ -1,58 +1,59 @@
-"""How fast two runs learn, from their metrics.csv files (a run's own, or one archived under docs/gpu-*/):
-the area under each seed's evaluation curve and the steps at which each seed first reached a return.
+"""How fast two runs learn, from their run folders (a run's own, or one that docs/rebuild_runs.py
+rebuilt from the CSVs archived under docs/gpu-*/): the area under each seed's evaluation curve and
+the steps at which each seed first reached a return.
 
-    python docs/learning_speed.py THRESHOLDS A.csv B.csv
+    python docs/learning_speed.py THRESHOLDS RUN_A RUN_B
 
 THRESHOLDS is a comma-separated list of returns (e.g. 1000,2000,3000). Prints one Markdown table:
 per run, the mean +- std over seeds of the area (the mean evaluation return over the run's
-evaluations, by the steps of the evaluated policy, `eval_env_steps`) and of the steps to each
-threshold (a seed that never reached it is counted and left out of the mean); then, for B against A,
-Welch's t-test on the areas and Mann-Whitney's test on the areas and on the steps to each threshold
-that every seed reached. Not part of the library; docs/RESULTS.md quotes its output. Bad input (a
-file that is not a metrics.csv with evaluations, thresholds that are not numbers) exits with a
-one-line error and code 2.
+evaluations, at the steps of the evaluated policy, as `nfsac figure curves` draws them) and of the
+steps to each threshold (a seed that never reached it is counted and left out of the mean); then,
+for B against A, Welch's t-test on the areas and Mann-Whitney's test on the areas and on the steps to
+each threshold that every seed reached. Not part of the library; docs/RESULTS.md quotes its output.
+Bad input (a folder without config.json and metrics.csv or without evaluations, a sweep, thresholds that are not
+numbers) exits with a one-line error and code 2.
 """
 from __future__ import annotations
 
-import csv
 import math
 import os
 import sys
 
-
-def curves(path: str) -> dict[int, list[tuple[int, float]]]:
-    """seed -> [(steps of the evaluated policy, evaluation return)], sorted; ValueError if none."""
-    per: dict[int, dict[int, float]] = {}
-    with open(path, newline="") as f:
-        reader = csv.DictReader(f)
-        need = {"seed", "eval_return", "eval_env_steps"}
-        if not need <= set(reader.fieldnames or ()):
-            raise ValueError(f"{path}: not a metrics.csv (columns {sorted(need)} wanted)")
-        for row in reader:
-            if row["eval_return"] and row["eval_env_steps"]:
-                per.setdefault(int(row["seed"]), {})[int(float(row["eval_env_steps"]))] = float(row["eval_return"])
-    if not per:
-        raise ValueError(f"{path}: no evaluation rows")
-    return {s: sorted(d.items()) for s, d in sorted(per.items())}
+import numpy as np
 
 
-def speed(path: str, thresholds) -> dict:
+def curves(run_dir: str) -> dict[int, list[tuple[float, float]]]:
+    """seed -> [(steps of the evaluated policy, evaluation return)], sorted (`plots.read_metrics`,
+    the rows `nfsac figure curves` reads); ValueError for a sweep or a run without evaluations."""
+    from nfsac_jax.plots import read_metrics, swept_fields
+
+    if swept_fields(run_dir):
+        raise ValueError(f"{run_dir}: a sweep; compare plain runs (one setting each)")
+    per = {seed: sorted((r.get("eval_env_steps", r["env_steps"]), r["eval_return"]) for r in rows
+                        if math.isfinite(r["eval_return"]))
+           for seed, rows in sorted(read_metrics(run_dir).items())}
+    bare = [seed for seed, c in per.items() if not c]
+    if not per or bare:
+        raise ValueError(f"{run_dir}: no evaluation rows in its metrics.csv" + (f" for seed {bare[0]}" if bare else ""))
+    return per
+
+
+def speed(run_dir: str, thresholds) -> dict:
     """{'area': [per seed], 'steps': {threshold: [per seed, None = never]}}."""
-    per = curves(path)
-    area = [sum(r for _, r in c) / len(c) for c in per.values()]
+    per = curves(run_dir)
+    area = [float(np.mean([r for _, r in c])) for c in per.values()]
     steps = {t: [next((s for s, r in c if r >= t), None) for c in per.values()] for t in thresholds}
     return {"area": area, "steps": steps}
 
 
 def _mean_std(xs, unit: str = "") -> str:
-    m = sum(xs) / len(xs)
-    return f"{m:,.0f}{unit} +- {math.sqrt(sum((x - m) ** 2 for x in xs) / len(xs)):,.0f}{unit}"
+    return f"{np.mean(xs):,.0f}{unit} +- {np.std(xs):,.0f}{unit}"  # std over seeds, as the tables
 
 
-def table(a_path: str, b_path: str, thresholds) -> str:
+def table(a_dir: str, b_dir: str, thresholds) -> str:
     from scipy import stats
 
-    runs = [(os.path.basename(p)[: -len(".csv")], speed(p, thresholds)) for p in (a_path, b_path)]
+    runs = [(os.path.basename(os.path.normpath(d)), speed(d, thresholds)) for d in (a_dir, b_dir)]
     head = "| run | area (mean eval return) | " + " | ".join(f"steps to {t:,.0f}" for t in thresholds) + " |"
     lines = [head, "|" + "---|" * (2 + len(thresholds))]
     for name, s in runs:
@@ -82,9 +83,10 @@ def main(argv) -> int:
     except ValueError:
         print(f"THRESHOLDS: got {argv[0]!r}; allowed: comma-separated numbers, e.g. 1000,2000", file=sys.stderr)
         return 2
-    for path in argv[1:]:
-        if not os.path.isfile(path):
-            print(f"{path}: no such metrics.csv file", file=sys.stderr)
+    for run_dir in argv[1:]:
+        missing = [f for f in ("config.json", "metrics.csv") if not os.path.isfile(os.path.join(run_dir, f))]
+        if missing:
+            print(f"RUN: {run_dir!r} is not a run folder (no {missing[0]})", file=sys.stderr)
             return 2
     try:
         print(table(argv[1], argv[2], thresholds), end="")

@@ -27,9 +27,9 @@ import shutil
 import sys
 
 
-def _preset_of(out: str, csv_path: str) -> tuple[str, str]:
-    """(preset, folder to write); FileExistsError if the folder exists, ConfigError (a ValueError)
-    if the preset is unknown."""
+def _preset_of(out: str, csv_path: str) -> tuple[str, str, bool]:
+    """(preset, folder to write, whether the CSV is a partial run's); FileExistsError if the folder
+    exists, ConfigError (a ValueError) if the preset is unknown."""
     from nfsac_jax.config import resolve
 
     preset = os.path.basename(csv_path)[: -len(".csv")]
@@ -41,7 +41,7 @@ def _preset_of(out: str, csv_path: str) -> tuple[str, str]:
     if os.path.exists(folder):
         raise FileExistsError(f"out: {folder} exists; give an OUT folder without it")
     resolve(preset)
-    return preset, folder
+    return preset, folder, bool(partial)
 
 
 def rebuild(out: str, csv_path: str, wall_s: float = math.nan) -> str:
@@ -50,22 +50,22 @@ def rebuild(out: str, csv_path: str, wall_s: float = math.nan) -> str:
     from nfsac_jax.config import resolve
     from nfsac_jax.tables import summary_from_metrics
 
-    preset, folder = _preset_of(out, csv_path)
+    preset, folder, partial = _preset_of(out, csv_path)
     cfg = resolve(preset)
-    env = make_env(cfg.env)
-    params = policy_param_count(cfg, env.observation_size, env.action_size)
     os.makedirs(folder)
     shutil.copyfile(csv_path, os.path.join(folder, "metrics.csv"))
     with open(os.path.join(folder, "config.json"), "w") as f:
         json.dump(cfg.to_dict(), f, indent=2)
     stem = os.path.join(os.path.dirname(csv_path), preset)
-    if ".partial-" in os.path.basename(csv_path):
+    if partial:
         return folder  # no summary: the table reads the unfinished run's metrics.csv
     if os.path.exists(stem + ".policy.msgpack"):
         shutil.copyfile(stem + ".policy.msgpack", os.path.join(folder, "policy.msgpack"))
     if os.path.exists(stem + ".summary.json"):
         shutil.copyfile(stem + ".summary.json", os.path.join(folder, "summary.json"))
     else:
+        env = make_env(cfg.env)
+        params = policy_param_count(cfg, env.observation_size, env.action_size)
         summary, _ = summary_from_metrics(folder, wall_s)
         with open(os.path.join(folder, "summary.json"), "w") as f:
             json.dump(dict(summary, policy_params=params), f, indent=2)

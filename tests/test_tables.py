@@ -223,18 +223,20 @@ def test_learning_speed_areas_steps_to_thresholds_and_refusals(tmp_path, capsys)
     learning_speed = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(learning_speed)
 
-    def write(name, curves):
-        path = tmp_path / name
-        with open(path, "w") as f:
+    def write(name, curves, config=None):
+        folder = tmp_path / name
+        folder.mkdir()
+        json.dump(config or {"preset": "hopper-sac-gpu", "seeds": len(curves)}, open(folder / "config.json", "w"))
+        with open(folder / "metrics.csv", "w") as f:
             f.write("seed,env_steps,eval_return,eval_env_steps,train_return\n")
             for s, curve in enumerate(curves):
                 for i, r in enumerate(curve):
                     f.write(f"{s},{(i + 2) * 10_000},{r},{(i + 1) * 10_000},1.0\n")
                 f.write(f"{s},{(len(curve) + 2) * 10_000},,,2.0\n")  # a row without an evaluation
-        return str(path)
+        return str(folder)
 
-    a = write("a.csv", [[0, 10, 20, 30], [0, 0, 10, 20], [10, 20, 30, 40]])
-    b = write("b.csv", [[0, 30, 30, 30], [10, 30, 40, 40], [0, 0, 0, 5]])
+    a = write("a", [[0, 10, 20, 30], [0, 0, 10, 20], [10, 20, 30, 40]])
+    b = write("b", [[0, 30, 30, 30], [10, 30, 40, 40], [0, 0, 0, 5]])
     s = learning_speed.speed(a, [10, 30])
     assert s["area"] == [15.0, 7.5, 25.0]
     assert s["steps"] == {10: [20_000, 30_000, 10_000], 30: [40_000, None, 30_000]}
@@ -247,8 +249,11 @@ def test_learning_speed_areas_steps_to_thresholds_and_refusals(tmp_path, capsys)
     assert "Mann-Whitney p = 1.00 (a against a)" in capsys.readouterr().out
     assert learning_speed.main(["10,x", a, b]) == 2
     assert "THRESHOLDS" in capsys.readouterr().err
-    assert learning_speed.main(["10", a, str(tmp_path / "missing.csv")]) == 2
-    bad = tmp_path / "bad.csv"
-    bad.write_text("seed,env_steps,train_return\n0,1000,1.0\n")
-    assert learning_speed.main(["10", a, str(bad)]) == 2
-    assert "not a metrics.csv" in capsys.readouterr().err
+    assert learning_speed.main(["10", a, str(tmp_path / "missing")]) == 2
+    assert "not a run folder (no config.json)" in capsys.readouterr().err
+    empty = write("empty", [[]])
+    assert learning_speed.main(["10", a, empty]) == 2
+    assert "no evaluation rows" in capsys.readouterr().err
+    sweep = write("sweep", [[0, 10]], config={"seeds": 1, "sweep": {"alpha": [0.05, 0.1]}})
+    assert learning_speed.main(["10", a, sweep]) == 2
+    assert "a sweep" in capsys.readouterr().err
