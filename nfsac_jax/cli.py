@@ -65,6 +65,8 @@ _TRAIN_FLAGS = [
      "the next segments' training environments; reported when they finish)"),
     ("--train-resets", "train_resets", str, "fresh (a finished training env restarts from a new reset: one reset "
      "per env per step under vmap) | segment (from a start cached per env, redrawn once per segment)"),
+    ("--host-schedule", "host_schedule", str, "host tasks: serial (update, then act on the updated policy) | "
+     "overlap (act first, the updates run while the host steps the environments: one update late)"),
     ("--devices", "devices", int, "devices the agents (seeds x sweep settings) are sharded over (default: all)"),
     ("--out", "out", str, "run folder"),
 ]

@@ -10,7 +10,7 @@ import dataclasses
 import importlib
 import math
 import pkgutil
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields
 from typing import Any, Optional
 
 POLICIES = ("gaussian", "radial", "planar", "iaf")
@@ -21,6 +21,7 @@ PRECISIONS = ("default", "high", "highest")
 EVAL_MODES = ("end", "overlap")
 OPTIMIZER_LAYOUTS = ("per_leaf", "flat")
 TRAIN_RESETS = ("fresh", "segment")
+HOST_SCHEDULES = ("serial", "overlap")
 
 
 class ConfigError(ValueError):
@@ -98,6 +99,11 @@ class Config:
     # the start of each segment (envs.AutoReset starts="cached"): no reset per step, but the episodes
     # an env finishes within one segment all restart from the same start. Evaluation is unchanged.
     train_resets: str = "fresh"
+    # host tasks only (nfsac_jax/host_runner.py). serial: each step's updates run before the next
+    # actions are drawn (the paper's order; a step is one device round trip after the host's work).
+    # overlap: the next actions come from the policy before the step's updates, which then run on
+    # the device while the host steps the environments (acting one update late).
+    host_schedule: str = "serial"
     # hyperparameter sweep in one program (nfsac_jax/sweep.py): ((field, (values...)), ...); the grid
     # of their product x seeds trains as one vmapped agent axis. (): a plain run.
     sweep: tuple = ()
@@ -247,6 +253,10 @@ def validate(cfg: Config) -> Config:
     _choice("eval_mode", cfg.eval_mode, EVAL_MODES)
     _choice("optimizer_layout", cfg.optimizer_layout, OPTIMIZER_LAYOUTS)
     _choice("train_resets", cfg.train_resets, TRAIN_RESETS)
+    _choice("host_schedule", cfg.host_schedule, HOST_SCHEDULES)
+    if cfg.host_schedule != "serial" and not envs.host.is_host(cfg.env):
+        raise ConfigError("host_schedule", f"only host tasks (gym:, pybullet:) schedule their updates; allowed for "
+                          f"{cfg.env!r}: serial, got {cfg.host_schedule!r}")
     _int_at_least("flows", cfg.flows, 0)
     if cfg.policy != "gaussian" and cfg.flows < 1:
         raise ConfigError("flows", f"policy {cfg.policy} needs flows >= 1 (use --policy gaussian for none)")

@@ -10,6 +10,13 @@ jitted call (`HostProgram.step`, vmapped over seeds) that
 so an environment step costs one device round trip. Every `eval_every` steps: `eval_episodes`
 deterministic episodes per seed on separate host environments, the metrics row, a checkpoint.
 
+`host_schedule` "overlap" splits that call in two, `HostProgram.insert_act` (1, then 3 with the
+policy from before this step's updates) and `HostProgram.update` (2): the host fetches the actions
+as soon as the first is done and steps the environments while the device runs the updates (JAX
+dispatches them without waiting). The actions are one update late; everything else (the
+transitions, the updates, their random keys) is the serial schedule's, so the two schedules give the
+same parameters while the actions are uniform (tests/test_host_envs.py).
+
 Transitions: `terminated` (the task ended) is stored as terminal; `truncated` (gymnasium's
 TimeLimit) is not, so the critic bootstraps there. The stored next observation is the one the step
 returned, read before the env is reset (the reset observation only starts the next episode).
@@ -109,25 +116,42 @@ class HostProgram:
                                       next_obs=packed[:, o + a + 1:2 * o + a + 1], terminal=packed[:, 2 * o + a + 1])
         return trans, packed[:, 2 * o + a + 2:]
 
+    def _insert(self, state: HostState, packed):
+        """(state with the step's transitions stored and counted, next obs after resets)."""
+        trans, next_obs = self.unpack(packed)
+        return state.replace(replay=replay_lib.insert(state.replay, trans),
+                             env_steps=state.env_steps + self.cfg.num_envs), next_obs
+
+    def _update(self, state: HostState, key) -> HostState:
+        """`updates_per_iter` updates (none before the replay holds a batch) and the metric sums."""
+        ready = state.replay.size >= self.cfg.batch_size
+        (params, target, opt_state, updates, nonfinite), m = self.program.updates(  # the compiled path's
+            (state.params, state.target, state.opt_state, state.updates, state.nonfinite),
+            state.replay, ready, state.env_steps, key)
+        metrics = jnp.stack([jnp.mean(m[name]) for name in METRICS])
+        return state.replace(params=params, target=target, opt_state=opt_state, updates=updates, nonfinite=nonfinite,
+                             sums=state.sums + jnp.where(ready, metrics, 0.0),
+                             ready_iters=state.ready_iters + ready.astype(jnp.float32))
+
     def step(self, state: HostState, packed):
         """Insert the step's transitions, update, and act on the next observations (after resets);
         `packed` [num_envs, width] is one seed's slice of `pack`."""
-        cfg = self.cfg
-        trans, next_obs = self.unpack(packed)
         key, k_upd, k_act = jax.random.split(state.key, 3)
-        replay = replay_lib.insert(state.replay, trans)
-        env_steps = state.env_steps + cfg.num_envs
-        ready = replay.size >= cfg.batch_size
+        state, next_obs = self._insert(state, packed)
+        state = self._update(state, k_upd)
+        return state.replace(key=key), self._act(state.params, state.env_steps, next_obs, k_act)
 
-        (params, target, opt_state, updates, nonfinite), m = self.program.updates(  # the compiled path's
-            (state.params, state.target, state.opt_state, state.updates, state.nonfinite),
-            replay, ready, env_steps, k_upd)
-        metrics = jnp.stack([jnp.mean(m[name]) for name in METRICS])
-        sums = state.sums + jnp.where(ready, metrics, 0.0)
-        action = self._act(params, env_steps, next_obs, k_act)
-        new = HostState(params, target, opt_state, replay, key, env_steps, updates, nonfinite,
-                        sums, state.ready_iters + ready.astype(jnp.float32))
-        return new, action
+    def insert_act(self, state: HostState, packed):
+        """The overlap schedule's first call: insert, then act with the parameters before this
+        step's updates (`update` runs them). Uses the step's action key; the key advances in `update`."""
+        _, _, k_act = jax.random.split(state.key, 3)
+        state, next_obs = self._insert(state, packed)
+        return state, self._act(state.params, state.env_steps, next_obs, k_act)
+
+    def update(self, state: HostState) -> HostState:
+        """The overlap schedule's second call: the step's updates, with `step`'s update key."""
+        key, k_upd, _ = jax.random.split(state.key, 3)
+        return self._update(state, k_upd).replace(key=key)
 
     def segment_end(self, state: HostState, analyse: bool):
         """The segment's training metrics (and, when `analyse`, the shape KL); clears the sums."""
@@ -224,6 +248,9 @@ class Compiled:
         self.init = jax.jit(jax.vmap(hp.init))
         self.first_action = jax.jit(jax.vmap(hp.first_action), donate_argnums=0)
         self.step = jax.jit(jax.vmap(hp.step), donate_argnums=0)
+        self.insert_act = jax.jit(jax.vmap(hp.insert_act), donate_argnums=0)
+        self.update = jax.jit(jax.vmap(hp.update), donate_argnums=0)
+        self.overlap = hp.cfg.host_schedule == "overlap"
         ends = {a: jax.jit(jax.vmap(functools.partial(hp.segment_end, analyse=a)), donate_argnums=0) for a in (False, True)}
         self.segment_end = lambda state, analyse: ends[bool(analyse)](state)
         self.det_action = jax.jit(jax.vmap(hp.policy.deterministic_action))
@@ -257,11 +284,12 @@ PARTS = ("fetch", "host_env", "transfer", "call")  # a training step's parts, in
 
 def advance(fns: Compiled, envs: HostEnvs, state: HostState, obs, action, clock: Optional[dict] = None,
             wait: bool = False):
-    """One training step of every seed: the host environments step on `action`, then the one jitted
-    call (insert, update, next actions). -> (state, next actions, next obs, finished returns per
-    seed). `clock` (if given) accumulates the seconds of each of PARTS; only `fetch` and `host_env`
-    end where they are counted unless `wait` (then the transfer and the call are waited for too:
-    benchmark's probe; training never waits)."""
+    """One training step of every seed: the host environments step on `action`, then the jitted
+    call (insert, update, next actions), or under the overlap schedule its two calls (insert and
+    act, then update). -> (state, next actions, next obs, finished returns per seed). `clock` (if
+    given) accumulates the seconds of each of PARTS; only `fetch` and `host_env` end where they are
+    counted unless `wait` (then the transfer and the calls are waited for too: benchmark's probe;
+    training never waits)."""
     t0 = time.perf_counter()
     a = np.asarray(action)  # the step's one device-to-host transfer (waits for the previous call)
     t1 = time.perf_counter()
@@ -271,9 +299,13 @@ def advance(fns: Compiled, envs: HostEnvs, state: HostState, obs, action, clock:
     if wait:
         packed.block_until_ready()
     t3 = time.perf_counter()
-    state, action = fns.step(state, packed)
+    if fns.overlap:  # the actions are fetched at the next step without waiting for the updates
+        state, action = fns.insert_act(state, packed)
+        state = fns.update(state)
+    else:
+        state, action = fns.step(state, packed)
     if wait:
-        action.block_until_ready()
+        jax.block_until_ready((state, action))
     if clock is not None:
         for name, dt in zip(PARTS, (t1 - t0, t2 - t1, t3 - t2, time.perf_counter() - t3)):
             clock[name] += dt
@@ -383,16 +415,17 @@ def restore(cfg: Config):
 
 
 def benchmark(cfg: Config, steps: int, warmup: int = 300, probe: int = 200) -> dict:
-    """Env steps per second of the training loop (host steps + the one jitted call per step), after
+    """Env steps per second of the training loop (host steps + the jitted call(s) per step), after
     `warmup` iterations (compile included there), over `steps` iterations; no evaluation.
 
     Then `probe` more iterations (at most `steps`) with a wait after each part, for where a step's
     time goes (`parts_ms`, milliseconds per iteration): `fetch` (the actions to the host), `host_env`
     (the environments), `transfer` (the packed step to the device), `call` (the jitted call until
     its actions are ready); and `empty_call`, a jitted call that takes and returns the same state
-    (donated) and does nothing else: what passing the state costs without any work. The timed loop
-    overlaps nothing either (each step waits for the previous call's actions), so its time per
-    iteration is about the sum of the parts."""
+    (donated) and does nothing else: what passing the state costs without any work. Under the
+    serial schedule the timed loop overlaps nothing either (each step waits for the previous call's
+    actions), so its time per iteration is about the sum of the parts; under the overlap schedule
+    the updates run during the next step's host work, so it can be less."""
     cfg = validate(cfg)
     for name, value, least in (("steps", steps, 1), ("warmup", warmup, 0), ("probe", probe, 0)):
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < least:
@@ -424,7 +457,7 @@ def benchmark(cfg: Config, steps: int, warmup: int = 300, probe: int = 200) -> d
             "env_steps_per_s_all_seeds": round(iters * cfg.num_envs * cfg.seeds / wall, 1),
             "host_env_step_share": round(host_s / wall, 3),
             "ms_per_iteration": round(1e3 * wall / iters, 3), "parts_ms": parts,
-            "updates": updates}
+            "updates": updates, "host_schedule": cfg.host_schedule}
 
 
 def _probe(fns: Compiled, envs: HostEnvs, state: HostState, obs, action, n: int) -> dict:

@@ -154,14 +154,16 @@ def test_termination_is_stored_as_terminal(stored):
 def test_resume_restores_agent_replay_and_counters(tmp_path):
     from nfsac_jax import host_runner
 
-    # the gym presets' optimizer layout (flat: one Adam vector per group) is what is checkpointed
-    cfg = validate(resolve(None, **dict(TINY, out=str(tmp_path / "run"), seeds=1, optimizer_layout="flat")))
+    # the gym presets' optimizer layout (flat: one Adam vector per group) is what is checkpointed;
+    # under the overlap schedule (the serial one trains in the CLI test: the state is the same)
+    tiny = dict(TINY, seeds=1, optimizer_layout="flat", host_schedule="overlap")
+    cfg = validate(resolve(None, **dict(tiny, out=str(tmp_path / "run"))))
     first = host_runner.run(cfg, progress=False)
     restored, meta = host_runner.restore(cfg)
     assert meta["env_steps"] == 200
     for a, b in zip(jax.tree_util.tree_leaves(first.state), jax.tree_util.tree_leaves(restored)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
-    longer = validate(resolve(None, **dict(TINY, out=str(tmp_path / "run"), seeds=1, steps=300, optimizer_layout="flat")))
+    longer = validate(resolve(None, **dict(tiny, out=str(tmp_path / "run"), steps=300)))
     second = host_runner.run(longer, resume=True, progress=False)
     assert [r["env_steps"] for r in second.rows] == [100, 200, 300]
     assert int(np.asarray(second.state.env_steps)[0]) == 300
@@ -177,6 +179,43 @@ def test_resume_restores_agent_replay_and_counters(tmp_path):
     policy = jax.tree_util.tree_map(lambda x: x[0], second.state.params["policy"])
     want = second.program.policy.act(policy, obs, jax.random.PRNGKey(0), True)
     np.testing.assert_allclose(np.asarray(agent.act(obs, deterministic=True)), np.asarray(want), rtol=1e-6)
+
+
+def test_overlap_schedule_acts_one_update_late_and_updates_as_serial():
+    # HostProgram's two schedules on the same step data (synthetic packed steps, one seed, no env):
+    # the updates are the serial schedule's, key for key (equal up to float rounding: the programs
+    # differ, so XLA fuses them differently); only the actions differ, drawn before the step's
+    # updates (with the serial run's parameters of the step before)
+    from nfsac_jax import host_runner
+
+    cfg = validate(resolve(None, **dict(TINY, seeds=1, start_steps=3, batch_size=4)))
+    hp = host_runner.HostProgram(cfg, observation_size=5, action_size=2, episode_length=50)
+    step, insert_act, update = jax.jit(hp.step), jax.jit(hp.insert_act), jax.jit(hp.update)
+    rng = np.random.default_rng(0)
+    serial = overlap = hp.init(jax.random.PRNGKey(1))
+    for t in range(8):
+        packed = rng.normal(size=(1, 3 * 5 + 2 + 2)).astype(np.float32)
+        packed[:, 2 * 5 + 2 + 1] = float(t == 5)  # a terminal
+        before = serial
+        serial, a_serial = step(serial, packed)
+        overlap, a_overlap = insert_act(overlap, packed)
+        overlap = update(overlap)
+        for x, y in zip(jax.tree_util.tree_leaves(serial), jax.tree_util.tree_leaves(overlap)):
+            np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-5, atol=1e-6)
+        _, _, k_act = jax.random.split(before.key, 3)
+        late = hp._act(before.params, serial.env_steps, jax.numpy.asarray(packed[:, 2 * 5 + 2 + 2:]), k_act)
+        np.testing.assert_allclose(np.asarray(a_overlap), np.asarray(late), rtol=1e-5, atol=1e-6)
+        if t < 2:  # uniform actions (env steps < start_steps): the same draw
+            np.testing.assert_array_equal(np.asarray(a_overlap), np.asarray(a_serial))
+    assert int(serial.updates) == 8 - 4 + 1
+    assert not np.allclose(np.asarray(a_overlap), np.asarray(a_serial))  # the policy moved: one update late shows
+
+
+def test_host_schedule_is_checked():
+    with pytest.raises(ConfigError, match="host_schedule.*allowed: serial, overlap"):
+        validate(resolve(None, **dict(TINY, host_schedule="async")))
+    with pytest.raises(ConfigError, match="host_schedule.*allowed for 'hopper': serial"):
+        validate(resolve(None, env="hopper", host_schedule="overlap"))
 
 
 def test_actions_rescaled_to_the_task_box_and_names_checked_without_gymnasium():
@@ -247,7 +286,8 @@ def test_bench_host_rows_per_optimizer_layout(monkeypatch):
 
     timed = []
     monkeypatch.setattr(host_runner, "benchmark", lambda cfg, **kw: timed.append((cfg.preset, cfg.optimizer_layout, cfg.seeds))
-                        or {"iterations_per_s": 100.0})
+                        or timed_schedules.append(cfg.host_schedule) or {"iterations_per_s": 100.0})
+    timed_schedules = []
     out = bench_host.run(["--presets", "gym_hopper-sac-paper,gym_hopper-sacnf-paper", "--seeds", "3",
                           "--optimizer-layouts", "flat,per_leaf"])
     assert list(out["rows"]) == [f"gym_hopper-{a}-paper optimizer_layout={lay}" for a in ("sac", "sacnf")
@@ -257,3 +297,9 @@ def test_bench_host_rows_per_optimizer_layout(monkeypatch):
     timed.clear()
     assert list(bench_host.run(["--presets", "gym_hopper-sac-paper"])["rows"]) == ["gym_hopper-sac-paper"]
     assert timed == [("gym_hopper-sac-paper", "flat", 5)]  # the preset's own layout
+    timed.clear()  # several fields side by side: their product, each row named by its values
+    out = bench_host.run(["--presets", "gym_hopper-sac-paper", "--optimizer-layouts", "per_leaf",
+                          "--host-schedules", "serial,overlap"])
+    assert list(out["rows"]) == [f"gym_hopper-sac-paper optimizer_layout=per_leaf host_schedule={s}"
+                                 for s in ("serial", "overlap")]
+    assert timed_schedules[-2:] == ["serial", "overlap"]

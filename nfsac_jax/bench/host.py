@@ -1,7 +1,8 @@
 """The host runner's speed at the paper protocol (`nfsac bench host`): env steps per second of a
 host-stepped gymnasium task (host steps + the one jitted call per step), after a warm-up that
 includes the compile; no evaluation; then where a step's time goes (`parts_ms`,
-host_runner.benchmark). docs/BENCHMARKS.md ("Host tasks") has the measured figures.
+host_runner.benchmark). `--optimizer-layouts` and `--host-schedules` time each preset once per value
+(their product), side by side in one process. docs/BENCHMARKS.md ("Host tasks") has the measured figures.
 
 The 1M-step estimate is the timed rate extrapolated (updates run at every timed step); the issue's
 target is a 5-seed 1M-step run in <= 20 minutes on one GPU.
@@ -28,15 +29,22 @@ def run(argv: list[str]) -> dict:
     p.add_argument("--optimizer-layouts", default="",
                    help="comma-separated, e.g. flat,per_leaf: each preset once per layout, side by side "
                         "(default: the preset's own; the gym presets use flat)")
+    p.add_argument("--host-schedules", default="",
+                   help="comma-separated, e.g. serial,overlap: each preset once per schedule, side by side "
+                        "(default: the preset's own, serial)")
     args = p.parse_args(argv)  # steps and probe: host_runner.benchmark refuses them before building
     cfgs = []
-    layouts = [x for x in args.optimizer_layouts.split(",") if x] or [None]
+    variants = [{}]  # the fields given side by side: one row per combination, named by them
+    for field, given in (("optimizer_layout", args.optimizer_layouts), ("host_schedule", args.host_schedules)):
+        values = [x for x in given.split(",") if x]
+        if values:
+            variants = [dict(v, **{field: x}) for v in variants for x in values]
     for name in args.presets.split(","):
-        for layout in layouts:
-            cfg = validate(resolve(name, seeds=args.seeds, **({"optimizer_layout": layout} if layout else {})))
+        for fields in variants:
+            cfg = validate(resolve(name, seeds=args.seeds, **fields))
             if args.warmup < cfg.batch_size:
                 raise ConfigError("warmup", f"expected >= the batch size {cfg.batch_size} (so timed steps update), got {args.warmup}")
-            cfgs.append((f"{name} optimizer_layout={layout}" if layout else name, cfg))
+            cfgs.append((" ".join([name] + [f"{k}={v}" for k, v in fields.items()]), cfg))
     rows = {}
     for name, cfg in cfgs:
         r = host_runner.benchmark(cfg, steps=args.steps, warmup=args.warmup, probe=args.probe)
