@@ -44,9 +44,11 @@
 #                 /tmp/runs/mujoco/halfcheetah-sacnf-gpu
 #                 train --quiet --preset halfcheetah-sac-gpu --out /tmp/runs/mujoco/halfcheetah-sac-gpu"
 #   host SECS     issue 22's host-runner measurement: `nfsac bench host` (5 seeds, both gym_hopper
-#                 paper presets, each with the flat and the per-leaf Adam side by side, parts_ms; ~2 min
-#                 on an H200), then, if >150 s are left, the MJX paper protocol on the same GPU (`bench
-#                 gpu`, 1 env, 1 update per step); in runs/bench-host/. (XLA's command buffers on/off
+#                 paper presets, each with the Adam layouts $HOST_LAYOUTS (default flat) and the
+#                 schedules $HOST_SCHEDULES (default serial,overlap) side by side, parts_ms; ~2 min on an
+#                 H200), then, if >150 s are left and HOST_MJX is not 0, the MJX paper protocol on the
+#                 same GPU (`bench gpu`, 1 env, 1 update per step); in runs/bench-host/. The flat and
+#                 per-leaf layouts were measured side by side on 2026-12-22 (docs/BENCHMARKS.md). (XLA's command buffers on/off
 #                 was measured 2026-12-21, no difference: docs/BENCHMARKS.md.)
 #   monitor SECS  report progress until SECS are nearly used or the queue is done, pack results into $OUT
 #   cmdbuf SECS   1-seed SAC bench rows: fresh vs segment resets (CB0_EXTRA), then the same row under
@@ -120,11 +122,12 @@ case $mode in
     echo $! > $L/seq.pid; sleep 5; monitor ;;
   host)
     mkdir -p $R/bench-host; nvidia-smi -L > $R/bench-host/device.txt 2>&1
-    hargs="--seeds 5 --steps ${HOST_STEPS:-1500} --warmup 300 --presets gym_hopper-sacnf-paper,gym_hopper-sac-paper --optimizer-layouts flat,per_leaf"
-    echo "== host runner (flat and per-leaf Adam)"; date
+    hargs="--seeds 5 --steps ${HOST_STEPS:-1500} --warmup 300 --presets gym_hopper-sacnf-paper,gym_hopper-sac-paper
+      --optimizer-layouts ${HOST_LAYOUTS:-flat} --host-schedules ${HOST_SCHEDULES:-serial,overlap}"
+    echo "== host runner (layouts ${HOST_LAYOUTS:-flat}, schedules ${HOST_SCHEDULES:-serial,overlap})"; date
     timeout $(( $(left) - 20 )) python3 -m nfsac_jax bench host $hargs > $R/bench-host/layouts.json 2> $L/host-a.log
     echo "rc $?"; cat $R/bench-host/layouts.json
-    if [ $(left) -gt 150 ]; then  # the MJX paper protocol on the same GPU (1 env, 1 update of 256 per step)
+    if [ "${HOST_MJX:-1}" = 1 ] && [ $(left) -gt 150 ]; then  # the MJX paper protocol on the same GPU (1 env, 1 update of 256 per step)
       echo "== MJX paper protocol (bench gpu)"; date
       timeout $(( $(left) - 20 )) python3 -m nfsac_jax bench gpu --env hopper --num-envs 1 --batch 256 --updates 1 \
         --iters 100 --seeds 5 --nf-seeds 5 --env-counts "" --skip-parts --rejax-seeds "" --brax-steps 0 \
