@@ -1,7 +1,7 @@
 """`nfsac` command line (also `python -m nfsac_jax`).
 
     nfsac train  [--preset NAME] [--env NAME] [flags...]   train (flags override the preset)
-    nfsac figure four_goals|pitfall|curves RUN_DIR...      the paper's figures from run folders
+    nfsac figure four_goals|pitfall|curves|kl RUN_DIR...   the paper's figures from run folders
     nfsac table  mujoco|sparse|pybullet|ablation|toy [ROOT]  the paper's tables (toy: per-seed measures)
     nfsac analyse RUN_DIR                                 policy-shape analysis (gap statistic, moments, KL)
     nfsac brax-sac --task T --seeds N --out DIR           Brax's SAC on our task, as our run folder
@@ -134,7 +134,7 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--tensorboard", action="store_true",
                        help="also write metrics.csv as TensorBoard scalars (RUN/tensorboard/) after every segment")
     fig = sub.add_parser("figure", help="draw the paper's figures from run folders")
-    fig.add_argument("kind", help="four_goals | pitfall | curves | all (scan folders for runs)")
+    fig.add_argument("kind", help="four_goals | pitfall | curves | kl (the in-training KL to a Gaussian) | all (scan folders for runs)")
     fig.add_argument("runs", nargs="+", help="run folders (for all: folders to scan)")
     fig.add_argument("--out", help="folder for the PNGs (default: the first run folder)")
     fig.add_argument("--seed", type=int, help="four_goals, pitfall: draw only this seed (default: one panel per seed)")
@@ -326,14 +326,15 @@ def _cmd_figure(args) -> int:
                     seeds = json.load(f).get("seeds", 1)
                 if not 0 <= args.seed < seeds:
                     return _bad(f"seed: must be in [0, {seeds - 1}] (run {run!r} has {seeds} seeds), got {args.seed}")
-    if args.kind == "curves":
+    if args.kind in ("curves", "kl"):
         paths = FIGURES[args.kind](args.runs, out)
     else:
         paths = FIGURES[args.kind](args.runs, out, seed=args.seed)
     for path in paths:
         print(path)
     if not paths:
-        print("figure: no run folder with an evaluation yet; nothing drawn", file=sys.stderr)
+        what = "an in-training KL (analysis_every > 0)" if args.kind == "kl" else "an evaluation"
+        print(f"figure: no run folder with {what} yet; nothing drawn", file=sys.stderr)
     return 0
 
 

@@ -405,29 +405,30 @@ def read_metrics(run_dir: str, by_agent: bool = False) -> dict[int, list[dict]]:
 
 
 def smooth(y, window: int = 7):
-    """Savitzky-Golay smoothing with window 7 (order 2), as in the paper's plots."""
+    """Savitzky-Golay smoothing with window 7 (order 2), as in the paper's plots; window 1: none."""
     from scipy.signal import savgol_filter
 
     y = np.asarray(y, float)
-    if len(y) < window:
+    if window <= 1 or len(y) < window:
         return y
     return savgol_filter(y, window, 2)
 
 
-def curve_series(run_dirs, window: int = 7) -> list[tuple]:
-    """(legend label, x, smoothed mean, smoothed std) per run, per setting of a sweep (settings are
-    never averaged together); runs with no evaluation yet are left out."""
+def curve_series(run_dirs, window: int = 7, column: str = "eval_return") -> list[tuple]:
+    """(legend label, x, smoothed mean, smoothed std) of a metrics column over seeds, per run, per
+    setting of a sweep (settings are never averaged together); runs with no value of the column yet
+    are left out. eval_return is drawn at the step of the evaluated policy (eval_env_steps); any
+    other column at its row's env_steps, where it is set (kl_to_gaussian: every analysis_every)."""
     series = []
     for run, setting, seeds in ((run, k, v) for run in run_dirs for k, v in read_metrics_by_setting(run).items()):
         by_seed = {}
         for seed, rows in seeds.items():
-            # evaluations only (eval_mode overlap leaves some rows without one), at the step of the
-            # evaluated policy (eval_env_steps; older runs lack the column: their env_steps)
-            pts = sorted((r.get("eval_env_steps", r["env_steps"]), r["eval_return"]) for r in rows
-                         if np.isfinite(r["eval_return"]))
-            by_seed[seed] = pts
+            # rows with the value only (eval_mode overlap leaves some rows without an evaluation);
+            # older runs lack eval_env_steps: their env_steps
+            at = (lambda r: r.get("eval_env_steps", r["env_steps"])) if column == "eval_return" else (lambda r: r["env_steps"])
+            by_seed[seed] = sorted((at(r), r[column]) for r in rows if np.isfinite(r.get(column, np.nan)))
         n = min((len(v) for v in by_seed.values()), default=0)
-        if n == 0:  # a run still compiling or before its first evaluation: nothing to draw yet
+        if n == 0:  # a run still compiling or before its first value: nothing to draw yet
             continue
         x = np.array([p[0] for p in next(iter(by_seed.values()))[:n]])
         ys = np.array([[p[1] for p in v[:n]] for v in by_seed.values()])
@@ -438,26 +439,40 @@ def curve_series(run_dirs, window: int = 7) -> list[tuple]:
     return series
 
 
-def curves(run_dirs, out_dir: str, window: int = 7) -> list[str]:
-    """Learning curves: mean eval return over seeds (smoothed) with a +-1 std band, one line per run
-    (per setting of a sweep)."""
+def _series_figure(series, ylabel: str, path: str, hline=None) -> list[str]:
+    """One panel: a line per series (mean over seeds) with a +-1 std band."""
     import matplotlib.pyplot as plt
 
-    series = curve_series(run_dirs, window)
     if not series:
         return []
     fig, ax = plt.subplots(figsize=(7, 4.5))
     for label, x, mean, std in series:
         ax.plot(x, mean, label=label)
         ax.fill_between(x, mean - std, mean + std, alpha=0.2)
+    if hline is not None:
+        ax.axhline(hline, color="0.5", lw=0.8, ls="--")
     ax.set_xlabel("environment steps")
-    ax.set_ylabel("evaluation return")
+    ax.set_ylabel(ylabel)
     ax.legend(fontsize=8)
-    path = os.path.join(out_dir, "curves.png")
-    os.makedirs(out_dir, exist_ok=True)
+    os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
     fig.savefig(path, dpi=120, bbox_inches="tight")
     plt.close(fig)
     return [path]
+
+
+def curves(run_dirs, out_dir: str, window: int = 7) -> list[str]:
+    """Learning curves: mean eval return over seeds (smoothed) with a +-1 std band, one line per run
+    (per setting of a sweep)."""
+    return _series_figure(curve_series(run_dirs, window), "evaluation return", os.path.join(out_dir, "curves.png"))
+
+
+def kl(run_dirs, out_dir: str) -> list[str]:
+    """The paper's figure of the KL during training: the in-training kl_to_gaussian column (the
+    standardised policy against N(0, I), every analysis_every steps; nfsac_jax/shape.py), mean over
+    seeds with a +-1 std band, unsmoothed, one line per run. A Gaussian SAC run beside it shows the
+    estimator's floor (its true KL is 0). Runs without the column (analysis_every 0) are left out."""
+    return _series_figure(curve_series(run_dirs, window=1, column="kl_to_gaussian"),
+                          "KL(standardised policy || N(0, I))", os.path.join(out_dir, "kl_to_gaussian.png"), hline=0.0)
 
 
 def all_figures(roots, out_dir=None, seed=None) -> list[str]:
@@ -479,10 +494,11 @@ def all_figures(roots, out_dir=None, seed=None) -> list[str]:
                 trained = [r for r in runs if os.path.isfile(os.path.join(r, NEEDS[env]))]
                 paths += FIGURES[env](trained, dest, seed) if trained else []
             paths += curves(runs, os.path.join(dest, f"curves_{env}"))
+            paths += kl(runs, os.path.join(dest, f"curves_{env}"))  # where a run has the column
     return paths
 
 
-FIGURES = {"four_goals": four_goals, "pitfall": pitfall, "curves": curves, "all": all_figures}
-# the file of a run folder each figure reads besides config.json: the curves draw from metrics.csv
-# (a run still training has one), the trajectory figures sample the trained policy
-NEEDS = {"four_goals": "policy.msgpack", "pitfall": "policy.msgpack", "curves": "metrics.csv"}
+FIGURES = {"four_goals": four_goals, "pitfall": pitfall, "curves": curves, "kl": kl, "all": all_figures}
+# the file of a run folder each figure reads besides config.json: the curves and the KL draw from
+# metrics.csv (a run still training has one), the trajectory figures sample the trained policy
+NEEDS = {"four_goals": "policy.msgpack", "pitfall": "policy.msgpack", "curves": "metrics.csv", "kl": "metrics.csv"}

@@ -104,14 +104,15 @@ def test_curves_draw_runs_still_training(tmp_path, capsys):
         with open(os.path.join(compiling, name)) as src, open(os.path.join(also_compiling, name), "w") as dst:
             dst.write(src.read().replace("walker2d", "hopper"))
     paths = all_figures([root])
-    assert paths == [os.path.join(root, "curves_hopper", "curves.png")]  # no walker2d figure: nothing to draw
+    # the hopper runs' curves and in-training KL; no walker2d figure: nothing to draw
+    assert paths == [os.path.join(root, "curves_hopper", name) for name in ("curves.png", "kl_to_gaussian.png")]
     assert os.path.getsize(paths[0]) > 5000
     # a folder holding only the running run still gets its curves
     alone = tmp_path / "alone"
     os.makedirs(alone)
     os.rename(running, alone / "hopper-sacnf-fast")
     running = str(alone / "hopper-sacnf-fast")
-    assert all_figures([str(alone)]) == [str(alone / "curves_hopper" / "curves.png")]
+    assert all_figures([str(alone)]) == [str(alone / "curves_hopper" / name) for name in ("curves.png", "kl_to_gaussian.png")]
     # explicit folders: the running one draws; a folder with no evaluation draws nothing and says so
     assert main(["figure", "curves", running, "--out", str(tmp_path / "one")]) == 0
     assert os.path.isfile(tmp_path / "one" / "curves.png")
@@ -257,3 +258,33 @@ def test_learning_speed_areas_steps_to_thresholds_and_refusals(tmp_path, capsys)
     sweep = write("sweep", [[0, 10]], config={"seeds": 1, "sweep": {"alpha": [0.05, 0.1]}})
     assert learning_speed.main(["10", a, sweep]) == 2
     assert "a sweep" in capsys.readouterr().err
+
+
+def test_kl_figure_draws_the_in_training_kl_where_it_was_computed(tmp_path, capsys):
+    # the paper's KL-during-training figure from the kl_to_gaussian column: only the rows that carry
+    # it (every analysis_every steps), at their env_steps, mean and std over seeds, not smoothed
+    import numpy as np
+
+    from nfsac_jax.plots import curve_series
+
+    root = str(tmp_path)
+    nf = fake_run(root, "walker2d-sacnf-gpu", [4000.0, 5000.0], 3_861)
+    with open(os.path.join(nf, "metrics.csv"), "w") as f:
+        f.write("seed,env_steps,eval_return,kl_to_gaussian\n")
+        for i in range(1, 9):
+            for s in range(2):
+                f.write(f"{s},{i * 10240},{100.0 * i},{'' if i % 2 else 0.01 * i * (1 + s)}\n")
+    (label, x, mean, std), = curve_series([nf], window=1, column="kl_to_gaussian")
+    assert label.startswith("SAC-NF") and list(x) == [20480, 40960, 61440, 81920]
+    np.testing.assert_allclose(mean, [0.03, 0.06, 0.09, 0.12])
+    np.testing.assert_allclose(std, [0.01, 0.02, 0.03, 0.04])
+    out = str(tmp_path / "fig")
+    assert main(["figure", "kl", nf, "--out", out]) == 0
+    assert os.path.getsize(os.path.join(out, "kl_to_gaussian.png")) > 5000
+    # a run trained with analysis_every 0 has no KL: nothing drawn, and the message says why
+    off = fake_run(root, "walker2d-sac-gpu", [4000.0, 4500.0], 70_406)
+    with open(os.path.join(off, "metrics.csv"), "w") as f:
+        f.write("seed,env_steps,eval_return,kl_to_gaussian\n0,10240,5.0,\n1,10240,6.0,\n")
+    capsys.readouterr()
+    assert main(["figure", "kl", off, "--out", str(tmp_path / "none")]) == 0
+    assert "in-training KL" in capsys.readouterr().err and not os.path.exists(tmp_path / "none" / "kl_to_gaussian.png")
