@@ -134,3 +134,35 @@ def spec(name: str, episode_length: Optional[int] = None) -> Spec:
         return Spec(env.observation_size, env.action_size, env.episode_length)
     finally:
         env.close()
+
+
+def rollout(name: str, episode_length: Optional[int], act, seeds, keys):
+    """Episodes of a policy on fresh host environments of task `name`, one per entry of `seeds`
+    (each env's reset seed), all stepped in lockstep: `act(obs [n, o], key) -> actions [n, a]` is
+    called once per step with the step's entry of `keys` (at least the episode length of them).
+    -> obs [n, T+1, o], alive [n, T+1], rewards [n, T] (numpy), as trainer.Program.rollout gives for
+    compiled tasks: alive is True up to and including each episode's last observation; after it the
+    env is no longer stepped and its obs and rewards are 0."""
+    envs = [HostEnv(name, episode_length) for _ in seeds]
+    try:
+        n, T = len(envs), envs[0].episode_length
+        if len(keys) < T:
+            raise ValueError(f"keys: expected at least the episode length {T}, got {len(keys)}")
+        obs = np.zeros((n, T + 1, envs[0].observation_size), np.float32)
+        alive = np.zeros((n, T + 1), bool)
+        rewards = np.zeros((n, T), np.float32)
+        for i, (env, seed) in enumerate(zip(envs, seeds)):
+            obs[i, 0] = env.reset(seed=int(seed))
+        alive[:, 0] = live = np.ones(n, bool)
+        for t in range(T):
+            if not live.any():
+                break
+            action = np.asarray(act(obs[:, t], keys[t]))
+            alive[:, t + 1] = live  # the observation this step returns is real, the last one too
+            for i in np.flatnonzero(live):
+                obs[i, t + 1], rewards[i, t], terminated, truncated = envs[i].step(action[i])
+                live[i] = not (terminated or truncated)
+        return obs, alive, rewards
+    finally:
+        for env in envs:
+            env.close()

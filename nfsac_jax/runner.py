@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import collections
 import csv
-import dataclasses
 import io
 import json
 import math
@@ -40,7 +39,7 @@ from nfsac_jax import toy_metrics
 from nfsac_jax.analysis import count_params
 from nfsac_jax.tensorboard import write_run as write_tensorboard
 from nfsac_jax.config import RESUMABLE_FIELDS, Config, ConfigError, replay_bytes, validate
-from nfsac_jax.trainer import METRICS, WATCHED, Program, seed_keys
+from nfsac_jax.trainer import METRICS, WATCHED, Program
 
 # eval_env_steps: the env step of the evaluated policy (= env_steps with eval_mode "end"; earlier with
 # "overlap", where an evaluation is reported when its episodes finish). Empty cells: not measured.
@@ -488,7 +487,9 @@ class Agent:
         self.program, self.params, self.policy = program, params, program.policy
         self.obs_size = int(program.obs_size)
         self._act = jax.jit(self.policy.act, static_argnums=3)
-        self._rollout = jax.jit(program.rollout, static_argnums=(2, 3))  # compiled once per (n, mode)
+        self._host = host_envs.is_host(program.cfg.env)  # its episodes step host envs (envs/host.py)
+        if not self._host:
+            self._rollout = jax.jit(program.rollout, static_argnums=(2, 3))  # compiled once per (n, mode)
 
     def act(self, obs, key=None, deterministic: bool = False):
         """obs [..., obs_size] (floats, or ints converted to float32) -> actions [..., act_size]."""
@@ -507,11 +508,19 @@ class Agent:
         return self._act(self.params, jnp.asarray(obs, jnp.float32), key, deterministic)
 
     def rollout(self, key, n: int, deterministic: bool = False):
-        """n episodes: obs [n, T+1, o], alive [n, T+1], rewards [n, T] (numpy)."""
+        """n episodes: obs [n, T+1, o], alive [n, T+1], rewards [n, T] (numpy). A host task's
+        episodes run on n fresh host environments, reset with seeds drawn from `key`."""
         _checks.check_key(key)
         n = _checks.check_int(n, "n", 1)
         deterministic = _checks.check_bool(deterministic, "deterministic")
-        return jax.device_get(self._rollout(self.params, key, n, deterministic))
+        if not self._host:
+            return jax.device_get(self._rollout(self.params, key, n, deterministic))
+        cfg = self.program.cfg
+        k_reset, k_act = jax.random.split(key)
+        seeds = np.asarray(jax.random.randint(k_reset, (n,), 0, 2**31 - 1))
+        keys = jax.random.split(k_act, self.program.eval_env.episode_length)
+        return host_envs.rollout(cfg.env, cfg.episode_length, lambda obs, k: self._act(self.params, obs, k, deterministic),
+                                 seeds, keys)
 
 
 _NOT_A_RUN = "not a run folder (nfsac_jax.train(..., out=...) writes config.json and policy.msgpack)"
@@ -547,7 +556,7 @@ def run_config(run_dir) -> Config:
 def load_all(run_dir: str):
     """(Program, policy parameters of every seed, leaves with a leading seed axis) of a run folder."""
     cfg = run_config(run_dir)
-    # a host task's policy is built from the task's sizes; its rollouts need the host runner
+    # a host task's policy is built from the task's sizes (Agent.rollout steps host envs, envs/host.py)
     program = Program(cfg, env=host_envs.spec(cfg.env, cfg.episode_length) if host_envs.is_host(cfg.env) else None)
     # shapes only (eval_shape: traced, never run): run eagerly under vmap the init took seconds
     template = jax.eval_shape(jax.vmap(lambda k: program.policy.init(k, program.obs_size)), sweep_lib.agent_keys(cfg))

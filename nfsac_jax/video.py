@@ -163,6 +163,9 @@ def render_run(run_dir: str, out: Optional[str] = None, seed: int = 0, episodes:
     out = out or os.path.join(os.fspath(run_dir), f"seed{seed}.gif")
     _check(out, episodes, steps, size)
     cfg = run_config(run_dir)
+    if envs.host.is_host(cfg.env):  # gymnasium draws its own scenes; not wired here
+        raise ValueError(f"run_dir: {os.fspath(run_dir)!r} trained the host task {cfg.env!r}; nfsac render draws "
+                         f"MJX and toy tasks only ({', '.join(envs.names())})")
     agent = load(run_dir, seed=seed)  # checks the folder and the seed
     env = envs.make(cfg.env, episode_length=cfg.episode_length)
     steps = steps or env.episode_length

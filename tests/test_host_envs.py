@@ -151,7 +151,7 @@ def test_termination_is_stored_as_terminal(stored):
         np.testing.assert_array_equal(data.next_obs[t], log[t][0])
 
 
-def test_resume_restores_agent_replay_and_counters(tmp_path):
+def test_resume_restores_agent_replay_and_counters(tmp_path, capsys):
     from nfsac_jax import host_runner
 
     # the gym presets' optimizer layout (flat: one Adam vector per group) is what is checkpointed;
@@ -179,6 +179,26 @@ def test_resume_restores_agent_replay_and_counters(tmp_path):
     policy = jax.tree_util.tree_map(lambda x: x[0], second.state.params["policy"])
     want = second.program.policy.act(policy, obs, jax.random.PRNGKey(0), True)
     np.testing.assert_allclose(np.asarray(agent.act(obs, deterministic=True)), np.asarray(want), rtol=1e-6)
+    # its episodes step host envs (envs/host.rollout), with the compiled rollout's layout: observations
+    # up to and including each episode's last are alive, zeros after; the same key, the same episodes
+    states, alive, rewards = agent.rollout(jax.random.PRNGKey(3), 3)
+    assert states.shape == (3, 51, 11) and alive.shape == (3, 51) and rewards.shape == (3, 50)
+    assert alive[:, 0].all() and np.isfinite(states).all()
+    for i, last in enumerate(alive.sum(1) - 1):
+        assert alive[i, :last + 1].all() and (states[i, last + 1:] == 0).all() and (rewards[i, last:] == 0).all()
+        assert (states[i, last] != 0).any() and rewards[i, last - 1] != 0
+    np.testing.assert_array_equal(agent.rollout(jax.random.PRNGKey(3), 3)[0], states)
+    assert not np.array_equal(agent.rollout(jax.random.PRNGKey(4), 3)[0], states)
+    # so `nfsac analyse` reads a host run folder as any other
+    assert main(["analyse", str(tmp_path / "run"), "--gap-states", "20", "--gap-actions", "20", "--kl-states", "20",
+                 "--kl-samples", "50"]) == 0
+    with open(tmp_path / "run" / "analysis.json") as f:
+        report = json.load(f)
+    assert report["env"] == "gym:Hopper-v5" and len(report["per_seed"]) == 1 and math.isfinite(report["mean"]["kl_to_standard_normal"])
+    # videos are not drawn for host tasks: refused in one line, nothing written
+    capsys.readouterr()
+    assert_refused(main, ["render", str(tmp_path / "run"), "--out", str(tmp_path / "v.gif")], capsys, "host task",
+                   out=str(tmp_path / "v.gif"))
 
 
 def test_overlap_schedule_acts_one_update_late_and_updates_as_serial():
