@@ -420,12 +420,12 @@ def curve_series(run_dirs, window: int = 7, column: str = "eval_return") -> list
     are left out. eval_return is drawn at the step of the evaluated policy (eval_env_steps); any
     other column at its row's env_steps, where it is set (kl_to_gaussian: every analysis_every)."""
     series = []
+    # older runs lack eval_env_steps: their env_steps
+    at = (lambda r: r.get("eval_env_steps", r["env_steps"])) if column == "eval_return" else (lambda r: r["env_steps"])
     for run, setting, seeds in ((run, k, v) for run in run_dirs for k, v in read_metrics_by_setting(run).items()):
         by_seed = {}
         for seed, rows in seeds.items():
-            # rows with the value only (eval_mode overlap leaves some rows without an evaluation);
-            # older runs lack eval_env_steps: their env_steps
-            at = (lambda r: r.get("eval_env_steps", r["env_steps"])) if column == "eval_return" else (lambda r: r["env_steps"])
+            # rows with the value only (eval_mode overlap leaves some rows without an evaluation)
             by_seed[seed] = sorted((at(r), r[column]) for r in rows if np.isfinite(r.get(column, np.nan)))
         n = min((len(v) for v in by_seed.values()), default=0)
         if n == 0:  # a run still compiling or before its first value: nothing to draw yet
