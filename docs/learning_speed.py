@@ -15,7 +15,6 @@ numbers) exits with a one-line error and code 2.
 """
 from __future__ import annotations
 
-import math
 import os
 import sys
 
@@ -23,15 +22,13 @@ import numpy as np
 
 
 def curves(run_dir: str) -> dict[int, list[tuple[float, float]]]:
-    """seed -> [(steps of the evaluated policy, evaluation return)], sorted (`plots.read_metrics`,
-    the rows `nfsac figure curves` reads); ValueError for a sweep or a run without evaluations."""
-    from nfsac_jax.plots import read_metrics, swept_fields
+    """seed -> [(steps of the evaluated policy, evaluation return)], sorted (`plots.points` of the
+    rows `plots.read_metrics` reads, as `nfsac figure curves` draws them); ValueError for a sweep or a run without evaluations."""
+    from nfsac_jax.plots import points, read_metrics, swept_fields
 
     if swept_fields(run_dir):
         raise ValueError(f"{run_dir}: a sweep; compare plain runs (one setting each)")
-    per = {seed: sorted((r.get("eval_env_steps", r["env_steps"]), r["eval_return"]) for r in rows
-                        if math.isfinite(r["eval_return"]))
-           for seed, rows in sorted(read_metrics(run_dir).items())}
+    per = {seed: points(rows) for seed, rows in sorted(read_metrics(run_dir).items())}
     bare = [seed for seed, c in per.items() if not c]
     if not per or bare:
         raise ValueError(f"{run_dir}: no evaluation rows in its metrics.csv" + (f" for seed {bare[0]}" if bare else ""))

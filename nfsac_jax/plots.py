@@ -414,19 +414,23 @@ def smooth(y, window: int = 7):
     return savgol_filter(y, window, 2)
 
 
+def points(rows, column: str = "eval_return") -> list[tuple[float, float]]:
+    """One seed's (step, value) of a metrics column, sorted, from the rows that carry a value
+    (eval_mode overlap leaves some rows without an evaluation; kl_to_gaussian is set every
+    analysis_every). eval_return is at the step of the evaluated policy (eval_env_steps; older runs
+    lack the column: their env_steps), any other column at its row's env_steps."""
+    if column == "eval_return":
+        return sorted((r.get("eval_env_steps", r["env_steps"]), r[column]) for r in rows if np.isfinite(r[column]))
+    return sorted((r["env_steps"], r[column]) for r in rows if np.isfinite(r.get(column, np.nan)))
+
+
 def curve_series(run_dirs, window: int = 7, column: str = "eval_return") -> list[tuple]:
     """(legend label, x, smoothed mean, smoothed std) of a metrics column over seeds, per run, per
-    setting of a sweep (settings are never averaged together); runs with no value of the column yet
-    are left out. eval_return is drawn at the step of the evaluated policy (eval_env_steps); any
-    other column at its row's env_steps, where it is set (kl_to_gaussian: every analysis_every)."""
+    setting of a sweep (settings are never averaged together), at the steps `points` gives; runs
+    with no value of the column yet are left out."""
     series = []
-    # older runs lack eval_env_steps: their env_steps
-    at = (lambda r: r.get("eval_env_steps", r["env_steps"])) if column == "eval_return" else (lambda r: r["env_steps"])
     for run, setting, seeds in ((run, k, v) for run in run_dirs for k, v in read_metrics_by_setting(run).items()):
-        by_seed = {}
-        for seed, rows in seeds.items():
-            # rows with the value only (eval_mode overlap leaves some rows without an evaluation)
-            by_seed[seed] = sorted((at(r), r[column]) for r in rows if np.isfinite(r.get(column, np.nan)))
+        by_seed = {seed: points(rows, column) for seed, rows in seeds.items()}
         n = min((len(v) for v in by_seed.values()), default=0)
         if n == 0:  # a run still compiling or before its first value: nothing to draw yet
             continue
