@@ -136,33 +136,48 @@ def spec(name: str, episode_length: Optional[int] = None) -> Spec:
         env.close()
 
 
+def run_episodes(envs, obs, act, steps: int, keep_obs: bool = True):
+    """Step `envs` in lockstep from their first observations `obs` [n, o], at most `steps` steps,
+    each until its episode ends: `act(obs [n, o], t) -> actions [n, a]` once per step (an ended
+    env's row holds its last observation and its action is not used). -> (obs [n, steps+1, o], or
+    None without keep_obs; alive [n, steps+1]; rewards [n, steps], float64): alive is True up to and
+    including each episode's last observation; after it obs and rewards are 0."""
+    n = len(envs)
+    current = np.array(obs, np.float32)
+    history = np.zeros((n, steps + 1, current.shape[1]), np.float32) if keep_obs else None
+    if keep_obs:
+        history[:, 0] = current
+    alive = np.zeros((n, steps + 1), bool)
+    rewards = np.zeros((n, steps), np.float64)
+    alive[:, 0] = live = np.ones(n, bool)
+    for t in range(steps):
+        if not live.any():
+            break
+        action = np.asarray(act(current, t))
+        alive[:, t + 1] = live  # the observation this step returns is real, the last one too
+        for i in np.flatnonzero(live):
+            current[i], rewards[i, t], terminated, truncated = envs[i].step(action[i])
+            live[i] = not (terminated or truncated)
+        if keep_obs:
+            history[:, t + 1] = np.where(alive[:, t + 1, None], current, 0.0)
+    return history, alive, rewards
+
+
 def rollout(name: str, episode_length: Optional[int], act, seeds, keys):
     """Episodes of a policy on fresh host environments of task `name`, one per entry of `seeds`
-    (each env's reset seed), all stepped in lockstep: `act(obs [n, o], key) -> actions [n, a]` is
-    called once per step with the step's entry of `keys` (at least the episode length of them).
-    -> obs [n, T+1, o], alive [n, T+1], rewards [n, T] (numpy), as trainer.Program.rollout gives for
-    compiled tasks: alive is True up to and including each episode's last observation; after it the
-    env is no longer stepped and its obs and rewards are 0."""
+    (each env's reset seed), stepped in lockstep (`run_episodes`): `act(obs [n, o], key) -> actions
+    [n, a]` is called once per step with the step's entry of `keys` (at least the episode length of
+    them). -> obs [n, T+1, o], alive [n, T+1], rewards [n, T] (numpy, float32), as
+    trainer.Program.rollout gives for compiled tasks: alive is True up to and including each
+    episode's last observation; after it the env is no longer stepped and its obs and rewards are 0."""
     envs = [HostEnv(name, episode_length) for _ in seeds]
     try:
-        n, T = len(envs), envs[0].episode_length
+        T = envs[0].episode_length
         if len(keys) < T:
             raise ValueError(f"keys: expected at least the episode length {T}, got {len(keys)}")
-        obs = np.zeros((n, T + 1, envs[0].observation_size), np.float32)
-        alive = np.zeros((n, T + 1), bool)
-        rewards = np.zeros((n, T), np.float32)
-        for i, (env, seed) in enumerate(zip(envs, seeds)):
-            obs[i, 0] = env.reset(seed=int(seed))
-        alive[:, 0] = live = np.ones(n, bool)
-        for t in range(T):
-            if not live.any():
-                break
-            action = np.asarray(act(obs[:, t], keys[t]))
-            alive[:, t + 1] = live  # the observation this step returns is real, the last one too
-            for i in np.flatnonzero(live):
-                obs[i, t + 1], rewards[i, t], terminated, truncated = envs[i].step(action[i])
-                live[i] = not (terminated or truncated)
-        return obs, alive, rewards
+        first = np.stack([env.reset(seed=int(seed)) for env, seed in zip(envs, seeds)])
+        obs, alive, rewards = run_episodes(envs, first, lambda o, t: act(o, keys[t]), T)
+        return obs, alive, rewards.astype(np.float32)
     finally:
         for env in envs:
             env.close()

@@ -220,23 +220,15 @@ class HostEnvs:
 
 def evaluate(eval_envs: HostEnvs, det_action, policy_params, index: int):
     """eval_episodes deterministic episodes per seed, in parallel (the envs of one seed in one
-    batch): (mean returns [S], stds [S]). Episode e of evaluation `index` starts from the same
-    seed in every run."""
+    batch; envs/host.run_episodes steps them): (mean returns [S], stds [S]). Episode e of evaluation
+    `index` starts from the same seed in every run."""
     obs = eval_envs.reset(index, stream=1)
-    seeds, n = obs.shape[:2]
-    ret = np.zeros((seeds, n), np.float64)
-    alive = np.ones((seeds, n), bool)
-    for _ in range(eval_envs.episode_length):
-        if not alive.any():
-            break
-        action = np.asarray(det_action(policy_params, obs))
-        for s in range(seeds):
-            for i in range(n):
-                if alive[s, i]:
-                    o, r, term, trunc = eval_envs.envs[s][i].step(action[s, i])
-                    ret[s, i] += r
-                    obs[s, i] = o
-                    alive[s, i] = not (term or trunc)
+    seeds, n, size = obs.shape
+    flat = [env for row in eval_envs.envs for env in row]
+    act = lambda o, t: np.asarray(det_action(policy_params, o.reshape(seeds, n, size))).reshape(seeds * n, -1)  # noqa: E731
+    _, _, rewards = host_envs.run_episodes(flat, obs.reshape(seeds * n, size), act, eval_envs.episode_length,
+                                           keep_obs=False)
+    ret = rewards.cumsum(1)[:, -1].reshape(seeds, n)  # summed step by step, as a running return
     return ret.mean(1), ret.std(1)
 
 
@@ -248,9 +240,15 @@ class Compiled:
         self.init = jax.jit(jax.vmap(hp.init))
         self.first_action = jax.jit(jax.vmap(hp.first_action), donate_argnums=0)
         self.step = jax.jit(jax.vmap(hp.step), donate_argnums=0)
-        self.insert_act = jax.jit(jax.vmap(hp.insert_act), donate_argnums=0)
-        self.update = jax.jit(jax.vmap(hp.update), donate_argnums=0)
-        self.overlap = hp.cfg.host_schedule == "overlap"
+        insert_act = jax.jit(jax.vmap(hp.insert_act), donate_argnums=0)
+        update = jax.jit(jax.vmap(hp.update), donate_argnums=0)
+
+        def overlapped(state, packed):  # two dispatches: the actions are fetched without waiting for the updates
+            state, action = insert_act(state, packed)
+            return update(state), action
+
+        # a training step's call(s): (state, packed) -> (state, next actions)
+        self.call = overlapped if hp.cfg.host_schedule == "overlap" else self.step
         ends = {a: jax.jit(jax.vmap(functools.partial(hp.segment_end, analyse=a)), donate_argnums=0) for a in (False, True)}
         self.segment_end = lambda state, analyse: ends[bool(analyse)](state)
         self.det_action = jax.jit(jax.vmap(hp.policy.deterministic_action))
@@ -299,11 +297,7 @@ def advance(fns: Compiled, envs: HostEnvs, state: HostState, obs, action, clock:
     if wait:
         packed.block_until_ready()
     t3 = time.perf_counter()
-    if fns.overlap:  # the actions are fetched at the next step without waiting for the updates
-        state, action = fns.insert_act(state, packed)
-        state = fns.update(state)
-    else:
-        state, action = fns.step(state, packed)
+    state, action = fns.call(state, packed)
     if wait:
         jax.block_until_ready((state, action))
     if clock is not None:

@@ -487,9 +487,10 @@ class Agent:
         self.program, self.params, self.policy = program, params, program.policy
         self.obs_size = int(program.obs_size)
         self._act = jax.jit(self.policy.act, static_argnums=3)
-        self._host = host_envs.is_host(program.cfg.env)  # its episodes step host envs (envs/host.py)
-        if not self._host:
-            self._rollout = jax.jit(program.rollout, static_argnums=(2, 3))  # compiled once per (n, mode)
+        # (params, key, n, deterministic) -> episodes: compiled once per (n, mode), or a host task's
+        # on host envs
+        self._rollout = (self._host_rollout if host_envs.is_host(program.cfg.env)
+                         else jax.jit(program.rollout, static_argnums=(2, 3)))
 
     def act(self, obs, key=None, deterministic: bool = False):
         """obs [..., obs_size] (floats, or ints converted to float32) -> actions [..., act_size]."""
@@ -513,13 +514,15 @@ class Agent:
         _checks.check_key(key)
         n = _checks.check_int(n, "n", 1)
         deterministic = _checks.check_bool(deterministic, "deterministic")
-        if not self._host:
-            return jax.device_get(self._rollout(self.params, key, n, deterministic))
+        return jax.device_get(self._rollout(self.params, key, n, deterministic))
+
+    def _host_rollout(self, params, key, n: int, deterministic: bool):
+        """n episodes on fresh host envs (envs/host.rollout), reset with seeds drawn from `key`."""
         cfg = self.program.cfg
         k_reset, k_act = jax.random.split(key)
         seeds = np.asarray(jax.random.randint(k_reset, (n,), 0, 2**31 - 1))
         keys = jax.random.split(k_act, self.program.eval_env.episode_length)
-        return host_envs.rollout(cfg.env, cfg.episode_length, lambda obs, k: self._act(self.params, obs, k, deterministic),
+        return host_envs.rollout(cfg.env, cfg.episode_length, lambda obs, k: self._act(params, obs, k, deterministic),
                                  seeds, keys)
 
 
