@@ -44,9 +44,10 @@
 #                 /tmp/runs/mujoco/halfcheetah-sacnf-gpu
 #                 train --quiet --preset halfcheetah-sac-gpu --out /tmp/runs/mujoco/halfcheetah-sac-gpu"
 #   host SECS     issue 22's host-runner measurement: `nfsac bench host` (5 seeds, both gym_hopper
-#                 paper presets, each with the Adam layouts $HOST_LAYOUTS (default flat) and the
-#                 schedules $HOST_SCHEDULES (default serial,overlap) side by side, parts_ms; ~2 min on an
-#                 H200), then, if >150 s are left and HOST_MJX is not 0, the MJX paper protocol on the
+#                 paper presets, each with the Adam layouts $HOST_LAYOUTS (default flat), the
+#                 schedules $HOST_SCHEDULES (default serial,overlap) and the host worker counts
+#                 $HOST_WORKERS (default 0,4: 5 seeds' envs here or in 1 + 4 shares) side by side,
+#                 parts_ms; ~4 min on an H200), then, if >150 s are left and HOST_MJX is not 0, the MJX paper protocol on the
 #                 same GPU (`bench gpu`, 1 env, 1 update per step); in runs/bench-host/. The flat and
 #                 per-leaf layouts were measured side by side on 2026-12-22 (docs/BENCHMARKS.md). (XLA's command buffers on/off
 #                 was measured 2026-12-21, no difference: docs/BENCHMARKS.md.)
@@ -123,8 +124,8 @@ case $mode in
   host)
     mkdir -p $R/bench-host; nvidia-smi -L > $R/bench-host/device.txt 2>&1
     hargs="--seeds 5 --steps ${HOST_STEPS:-1500} --warmup 300 --presets gym_hopper-sacnf-paper,gym_hopper-sac-paper
-      --optimizer-layouts ${HOST_LAYOUTS:-flat} --host-schedules ${HOST_SCHEDULES:-serial,overlap}"
-    echo "== host runner (layouts ${HOST_LAYOUTS:-flat}, schedules ${HOST_SCHEDULES:-serial,overlap})"; date
+      --optimizer-layouts ${HOST_LAYOUTS:-flat} --host-schedules ${HOST_SCHEDULES:-serial,overlap} --host-workers ${HOST_WORKERS:-0,4}"
+    echo "== host runner (layouts ${HOST_LAYOUTS:-flat}, schedules ${HOST_SCHEDULES:-serial,overlap}, workers ${HOST_WORKERS:-0,4})"; date
     timeout $(( $(left) - 20 )) python3 -m nfsac_jax bench host $hargs > $R/bench-host/layouts.json 2> $L/host-a.log
     echo "rc $?"; cat $R/bench-host/layouts.json
     if [ "${HOST_MJX:-1}" = 1 ] && [ $(left) -gt 150 ]; then  # the MJX paper protocol on the same GPU (1 env, 1 update of 256 per step)

@@ -37,6 +37,12 @@ def names() -> tuple[str, ...]:
     return tuple(p + i for p, ids in PREFIXES.items() for i in ids)
 
 
+def env_seed(*parts: int) -> int:
+    """The reset seed of one host environment from integer parts (the host runner's: config seed,
+    seed index, env index, epoch, stream), independent of how many environments run."""
+    return int(np.random.SeedSequence([int(p) for p in parts]).generate_state(1)[0])
+
+
 def split(name: str) -> tuple[str, str]:
     """(prefix, id) of a host task; ValueError naming the allowed prefixes and known ids."""
     for prefix, ids in PREFIXES.items():

@@ -67,6 +67,8 @@ _TRAIN_FLAGS = [
      "per env per step under vmap) | segment (from a start cached per env, redrawn once per segment)"),
     ("--host-schedule", "host_schedule", str, "host tasks: serial (update, then act on the updated policy) | "
      "overlap (act first, the updates run while the host steps the environments: one update late)"),
+    ("--host-workers", "host_workers", int, "host tasks: 0 (step the training environments here) | N (a share here "
+     "and one in each of N worker processes, at once; each polls a core while it waits; the same results)"),
     ("--devices", "devices", int, "devices the agents (seeds x sweep settings) are sharded over (default: all)"),
     ("--out", "out", str, "run folder"),
 ]

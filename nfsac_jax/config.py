@@ -104,6 +104,11 @@ class Config:
     # overlap: the next actions come from the policy before the step's updates, which then run on
     # the device while the host steps the environments (acting one update late).
     host_schedule: str = "serial"
+    # host tasks only: 0 steps the training environments here, one after another; N > 0 splits them
+    # in N + 1 shares, one stepped here and one in each of N worker processes, all at once
+    # (nfsac_jax/host_workers.py; the same results; each process polls a core while it waits: for a
+    # machine with cores to spare, e.g. a GPU's host)
+    host_workers: int = 0
     # hyperparameter sweep in one program (nfsac_jax/sweep.py): ((field, (values...)), ...); the grid
     # of their product x seeds trains as one vmapped agent axis. (): a plain run.
     sweep: tuple = ()
@@ -156,8 +161,9 @@ class Config:
         return cls(**d)
 
 
-# Fields that may differ between a checkpoint and a resumed run.
-RESUMABLE_FIELDS = ("steps", "out", "devices")
+# Fields that may differ between a checkpoint and a resumed run (devices and host_workers change
+# where the work runs, not its results).
+RESUMABLE_FIELDS = ("steps", "out", "devices", "host_workers")
 
 
 # ---------------------------------------------------------------- presets
@@ -273,6 +279,13 @@ def validate(cfg: Config) -> Config:
     for name in ("seeds", "steps", "num_envs", "updates_per_iter", "batch_size", "buffer_size",
                  "eval_every", "eval_episodes", "keep", "td3_policy_delay"):
         _int_at_least(name, getattr(cfg, name), 1)
+    _int_at_least("host_workers", cfg.host_workers, 0)
+    if cfg.host_workers and not envs.host.is_host(cfg.env):
+        raise ConfigError("host_workers", f"only host tasks (gym:, pybullet:) step their environments in workers; "
+                          f"allowed for {cfg.env!r}: 0, got {cfg.host_workers!r}")
+    if cfg.host_workers >= cfg.seeds * cfg.num_envs:
+        raise ConfigError("host_workers", f"expected at most seeds x num_envs - 1 = {cfg.seeds * cfg.num_envs - 1} "
+                          f"(this process steps a share too, each share one environment at least), got {cfg.host_workers}")
     for name in ("analysis_states", "analysis_samples"):
         _int_at_least(name, getattr(cfg, name), 1)
     for name in ("seed", "start_steps", "checkpoint_every", "analysis_every"):

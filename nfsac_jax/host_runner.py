@@ -41,6 +41,7 @@ from flax import struct
 
 from envs import host as host_envs
 from nfsac_jax import checkpoint as ckpt
+from nfsac_jax import host_workers
 from nfsac_jax import replay as replay_lib
 from nfsac_jax.analysis import count_params
 from nfsac_jax.config import Config, ConfigError, validate
@@ -168,10 +169,6 @@ class HostProgram:
         return state, out
 
 
-def _env_seed(*parts: int) -> int:
-    return int(np.random.SeedSequence([int(p) for p in parts]).generate_state(1)[0])
-
-
 class HostEnvs:
     """seeds x n host environments, stepped one after another; each resets itself the step its
     episode ends, after its final observation was read. Seed s's environments are seeded from
@@ -188,7 +185,7 @@ class HostEnvs:
         obs = np.empty((self.cfg.seeds, self.n, self.obs_size), np.float32)
         for s, row in enumerate(self.envs):
             for i, env in enumerate(row):
-                obs[s, i] = env.reset(seed=_env_seed(self.cfg.seed, s, i, epoch, stream))
+                obs[s, i] = env.reset(seed=host_envs.env_seed(self.cfg.seed, s, i, epoch, stream))
         self.ep_return[:] = 0.0
         return obs
 
@@ -264,7 +261,9 @@ def build(cfg: Config):
     """(HostProgram, Compiled, training envs, evaluation envs) of a host config."""
     cfg = validate(cfg)
     _check_available(cfg)
-    train_envs = HostEnvs(cfg, cfg.num_envs)
+    # host_workers: the same environments stepped in worker processes (nfsac_jax/host_workers.py);
+    # evaluation stays here (its episodes run in lockstep, envs/host.run_episodes)
+    train_envs = (host_workers.WorkerEnvs if cfg.host_workers else HostEnvs)(cfg, cfg.num_envs)
     eval_envs = HostEnvs(cfg, cfg.eval_episodes)
     hp = HostProgram(cfg, train_envs.obs_size, train_envs.act_size, train_envs.episode_length)
     return hp, Compiled(hp), train_envs, eval_envs
@@ -451,7 +450,7 @@ def benchmark(cfg: Config, steps: int, warmup: int = 300, probe: int = 200) -> d
             "env_steps_per_s_all_seeds": round(iters * cfg.num_envs * cfg.seeds / wall, 1),
             "host_env_step_share": round(host_s / wall, 3),
             "ms_per_iteration": round(1e3 * wall / iters, 3), "parts_ms": parts,
-            "updates": updates, "host_schedule": cfg.host_schedule}
+            "updates": updates, "host_schedule": cfg.host_schedule, "host_workers": cfg.host_workers}
 
 
 def _probe(fns: Compiled, envs: HostEnvs, state: HostState, obs, action, n: int) -> dict:

@@ -323,3 +323,76 @@ def test_bench_host_rows_per_optimizer_layout(monkeypatch):
     assert list(out["rows"]) == [f"gym_hopper-sac-paper optimizer_layout=per_leaf host_schedule={s}"
                                  for s in ("serial", "overlap")]
     assert timed_schedules[-2:] == ["serial", "overlap"]
+    timed.clear()
+    out = bench_host.run(["--presets", "gym_hopper-sac-paper", "--host-workers", "0,2"])
+    assert list(out["rows"]) == [f"gym_hopper-sac-paper host_workers={n}" for n in (0, 2)] and len(timed) == 2
+    with pytest.raises(ConfigError, match="host_workers.*integers >= 0, got 'two'"):
+        bench_host.run(["--presets", "gym_hopper-sac-paper", "--host-workers", "0,two"])
+
+
+def test_worker_envs_step_as_host_envs():
+    # host_workers: the same environments, seeded, stepped and reset as HostEnvs does it, bit for bit
+    # (7-step episodes: time limits and falls within the 40 steps); 3 envs in 2 shares (2 here, 1 in
+    # the worker); a worker that dies is named, not waited for
+    from nfsac_jax import host_runner, host_workers
+
+    cfg = validate(resolve(None, **dict(TINY, seeds=3, episode_length=7, host_workers=1)))
+    serial, workers = host_runner.HostEnvs(cfg, 1), host_workers.WorkerEnvs(cfg, 1)
+    try:
+        assert [len(workers.local), len(workers.procs)] == [2, 1]
+        np.testing.assert_array_equal(serial.reset(4), workers.reset(4))
+        rng = np.random.default_rng(0)
+        ended = 0
+        for t in range(40):
+            action = rng.uniform(-1, 1, size=(3, 1, 3)).astype(np.float32)
+            want, got = serial.step(action), workers.step(action)
+            for x, y in zip(want[:4], got[:4]):
+                assert x.dtype == y.dtype
+                np.testing.assert_array_equal(x, y)
+            assert want[4] == got[4]
+            ended += sum(map(len, want[4]))
+        assert ended >= 15  # every env finished episodes (7-step limit or a fall)
+        np.testing.assert_array_equal(serial.reset(5), workers.reset(5))  # a new epoch's seeds
+        workers.procs[0].kill()
+        workers.procs[0].join()
+        with pytest.raises(RuntimeError, match=r"host worker 1 \(pid \d+\) exited with code -9"):
+            workers.step(np.zeros((3, 1, 3), np.float32))
+    finally:
+        serial.close()
+        workers.close()
+    assert workers.procs == [] and workers.blocks == []
+    # an error inside a worker comes back as its message, naming the worker and its environments
+    workers = host_workers.WorkerEnvs(cfg, 1)
+    try:
+        workers.views[0]["seeds"][:] = -1  # gymnasium refuses a negative seed
+        with pytest.raises(RuntimeError, match=r"host worker 1 \(environments 2-2\) failed: \w*Error: Seed must be"):
+            workers._command(host_workers._RESET, lambda: None)
+    finally:
+        workers.close()
+
+
+def test_a_run_with_host_workers_is_the_run_without(tmp_path):
+    from nfsac_jax import host_runner
+
+    out = str(tmp_path / "run")
+    plain = host_runner.run(validate(resolve(None, **dict(TINY, steps=100, out=out))), progress=False)
+    split = host_runner.run(validate(resolve(None, **dict(TINY, steps=100, host_workers=1))), progress=False)
+    untimed = lambda rows: [{k: v for k, v in r.items() if k != "wall_s"} for r in rows]  # noqa: E731
+    assert untimed(split.rows) == untimed(plain.rows) and len(plain.rows) == 2
+    assert all(math.isfinite(r["train_return"]) and r["train_return"] != 0 for r in plain.rows)
+    for a, b in zip(jax.tree_util.tree_leaves(plain.state), jax.tree_util.tree_leaves(split.state)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    # the worker count is where the environments step, not part of the run: a run resumes with another
+    more = host_runner.run(validate(resolve(None, **dict(TINY, steps=200, out=out, host_workers=1))), resume=True,
+                           progress=False)
+    assert [r["env_steps"] for r in more.rows] == [100, 100, 200, 200] and untimed(more.rows[:2]) == untimed(plain.rows)
+
+
+def test_host_workers_is_checked():
+    with pytest.raises(ConfigError, match="host_workers.*integer >= 0"):
+        validate(resolve(None, **dict(TINY, host_workers=-1)))
+    with pytest.raises(ConfigError, match="host_workers.*allowed for 'hopper': 0"):
+        validate(resolve(None, env="hopper", host_workers=2))
+    with pytest.raises(ConfigError, match=r"host_workers.*at most seeds x num_envs - 1 = 1.*got 2"):
+        validate(resolve(None, **dict(TINY, host_workers=2)))
+    assert exit_code(main, ["train", "--preset", "gym_hopper-sac-paper", "--host-workers", "x"]) == 2

@@ -1,8 +1,8 @@
 """The host runner's speed at the paper protocol (`nfsac bench host`): env steps per second of a
 host-stepped gymnasium task (host steps + the one jitted call per step), after a warm-up that
 includes the compile; no evaluation; then where a step's time goes (`parts_ms`,
-host_runner.benchmark). `--optimizer-layouts` and `--host-schedules` time each preset once per value
-(their product), side by side in one process. docs/BENCHMARKS.md ("Host tasks") has the measured figures.
+host_runner.benchmark). `--optimizer-layouts`, `--host-schedules` and `--host-workers` time each preset once
+per value (their product), side by side in one process. docs/BENCHMARKS.md ("Host tasks") has the measured figures.
 
 The 1M-step estimate is the timed rate extrapolated (updates run at every timed step); the issue's
 target is a 5-seed 1M-step run in <= 20 minutes on one GPU.
@@ -10,6 +10,15 @@ target is a 5-seed 1M-step run in <= 20 minutes on one GPU.
 from __future__ import annotations
 
 import argparse
+
+
+def _count(field: str, text: str) -> int:
+    from nfsac_jax.config import ConfigError
+
+    try:
+        return int(text)
+    except ValueError:
+        raise ConfigError(field, f"expected comma-separated integers >= 0, got {text!r}") from None
 
 
 def run(argv: list[str]) -> dict:
@@ -32,11 +41,15 @@ def run(argv: list[str]) -> dict:
     p.add_argument("--host-schedules", default="",
                    help="comma-separated, e.g. serial,overlap: each preset once per schedule, side by side "
                         "(default: the preset's own, serial)")
+    p.add_argument("--host-workers", default="",
+                   help="comma-separated, e.g. 0,5: each preset once per worker count, side by side (default: the "
+                        "preset's own, 0)")
     args = p.parse_args(argv)  # steps and probe: host_runner.benchmark refuses them before building
     cfgs = []
     variants = [{}]  # the fields given side by side: one row per combination, named by them
-    for field, given in (("optimizer_layout", args.optimizer_layouts), ("host_schedule", args.host_schedules)):
-        values = [x for x in given.split(",") if x]
+    for field, given in (("optimizer_layout", args.optimizer_layouts), ("host_schedule", args.host_schedules),
+                         ("host_workers", args.host_workers)):
+        values = [_count(field, x) if field == "host_workers" else x for x in given.split(",") if x]
         if values:
             variants = [dict(v, **{field: x}) for v in variants for x in values]
     for name in args.presets.split(","):

@@ -1,0 +1,208 @@
+"""A host run's training environments stepped in worker processes (config `host_workers` = N > 0).
+
+The seeds x n environments are split in N + 1 contiguous shares (seed-major). The main process
+steps the first share itself while each of the N workers steps one of the others. A step's host
+time is then about one share's, instead of every environment's one after another. The interface is
+host_runner.HostEnvs' (`reset(epoch, stream)`, `step(action)`, `close()`), and so are the results,
+bit for bit: each environment is built, seeded, stepped and reset exactly as HostEnvs does it
+(tests/test_host_envs.py).
+
+Each worker shares one block of memory with the main process (multiprocessing.shared_memory). The
+main process writes the actions, then a command counter. The worker polls the counter, steps, writes
+the observations, rewards and flags, then its done counter, which the main process polls. Pipes
+cost more than they saved on a 2-core CPU, and shared memory halved the host time there
+(docs/BENCHMARKS.md, "Tried on the CPU"). Waiting is busy: a waiting side polls for ~1 ms, then
+sleeps 20 us between polls. So this is for machines with a core to spare per worker, such as a
+GPU's host; it is off by default. Stores are assumed to be seen in program order by the other
+process (x86's memory model).
+"""
+from __future__ import annotations
+
+import multiprocessing
+import os
+import time
+from multiprocessing import shared_memory
+
+import numpy as np
+
+from envs import host as host_envs
+
+_STEP, _RESET, _QUIT = 1, 2, 3
+_SPIN = 5000          # polls before a waiting side starts sleeping between polls
+_NAP = 20e-6          # seconds slept between polls after that
+_ERR = 2048           # bytes for a worker's error message
+
+
+def _views(buf, k: int, obs: int, act: int) -> dict:
+    """Named arrays over one worker's shared block (8-byte aligned)."""
+    layout = [("ctl", np.int64, (4,)),  # command counter, done counter, command, status (1: failed)
+              ("seeds", np.int64, (k,)), ("reward", np.float64, (k,)), ("action", np.float32, (k, act)),
+              ("final", np.float32, (k, obs)), ("next", np.float32, (k, obs)), ("flags", np.uint8, (k, 2)),
+              ("error", np.uint8, (_ERR,))]
+    out, at = {}, 0
+    for name, dtype, shape in layout:
+        size = int(np.prod(shape)) * np.dtype(dtype).itemsize
+        if buf is not None:
+            out[name] = np.ndarray(shape, dtype, buffer=buf, offset=at)
+        at += -(-size // 8) * 8
+    out["nbytes"] = at
+    return out
+
+
+def _serve(block: str, task: str, episode_length, k: int, obs: int, act: int):  # a worker process's loop
+    shm = shared_memory.SharedMemory(name=block)
+    v = _views(shm.buf, k, obs, act)
+    ctl, parent, seen = v["ctl"], os.getppid(), 0
+    envs = None
+    try:
+        envs = [host_envs.HostEnv(task, episode_length) for _ in range(k)]
+        while True:
+            polls = 0
+            while ctl[0] == seen:
+                polls += 1
+                if polls > _SPIN:
+                    time.sleep(_NAP)
+                    if polls % 10000 == 0 and os.getppid() != parent:  # the main process is gone
+                        return
+            seen = int(ctl[0])
+            if ctl[2] == _QUIT:
+                return
+            if ctl[2] == _RESET:
+                for j, env in enumerate(envs):
+                    v["next"][j] = env.reset(seed=int(v["seeds"][j]))
+            else:
+                for j, env in enumerate(envs):
+                    o, r, term, trunc = env.step(v["action"][j])
+                    v["final"][j], v["reward"][j], v["flags"][j] = o, r, (term, trunc)
+                    v["next"][j] = env.reset() if (term or trunc) else o
+            ctl[1] = seen
+    except BaseException as err:  # raised by the main process when it next waits for this worker
+        msg = f"{type(err).__name__}: {err}".encode()[:_ERR - 1]
+        v["error"][:] = 0
+        v["error"][:len(msg)] = np.frombuffer(msg, np.uint8)
+        ctl[3] = 1
+    finally:
+        if envs is not None:
+            for env in envs:
+                env.close()
+        del v, ctl
+        shm.close()
+
+
+class WorkerEnvs:
+    """host_runner.HostEnvs' environments, stepped in `cfg.host_workers` processes."""
+
+    def __init__(self, cfg, n: int):
+        self.cfg, self.n = cfg, n
+        spec = host_envs.spec(cfg.env, cfg.episode_length)
+        self.obs_size, self.act_size, self.episode_length = spec.observation_size, spec.action_size, spec.episode_length
+        total = cfg.seeds * n
+        sizes = [len(s) for s in np.array_split(np.arange(total), cfg.host_workers + 1)]
+        self.bounds = np.cumsum([0] + sizes)  # share 0 (this process's), then one per worker
+        self.ep_return = np.zeros((cfg.seeds, n), np.float64)
+        self.seq = 0
+        ctx = multiprocessing.get_context("spawn")  # fork is unsafe once JAX's threads run
+        self.blocks, self.views, self.procs, self.local = [], [], [], []
+        try:
+            self.local = [host_envs.HostEnv(cfg.env, cfg.episode_length) for _ in range(sizes[0])]
+            for k in sizes[1:]:
+                block = shared_memory.SharedMemory(create=True, size=_views(None, k, self.obs_size, self.act_size)["nbytes"])
+                self.blocks.append(block)
+                self.views.append(_views(block.buf, k, self.obs_size, self.act_size))
+                self.views[-1]["ctl"][:] = 0
+                proc = ctx.Process(target=_serve, args=(block.name, cfg.env, cfg.episode_length, k, self.obs_size,
+                                                        self.act_size), daemon=True)
+                proc.start()
+                self.procs.append(proc)
+        except BaseException:
+            self.close()
+            raise
+
+    def _command(self, cmd: int, here):
+        """Post `cmd` to the workers, run `here()` (this process's share), wait for the workers."""
+        self.seq += 1
+        for v in self.views:
+            v["ctl"][2] = cmd
+            v["ctl"][0] = self.seq  # last: the worker reads the command's data once it sees this
+        here()
+        for w, (v, proc) in enumerate(zip(self.views, self.procs), start=1):
+            ctl, polls = v["ctl"], 0
+            while ctl[1] != self.seq and not ctl[3]:
+                polls += 1
+                if polls > _SPIN:
+                    time.sleep(_NAP)
+                    if polls % 2000 == 0 and not proc.is_alive() and not ctl[3]:
+                        raise RuntimeError(f"host worker {w} (pid {proc.pid}) exited with code {proc.exitcode} "
+                                           f"before answering; its stderr has the cause")
+            if ctl[3]:  # it caught an error (building, resetting or stepping its environments)
+                msg = bytes(v["error"]).rstrip(b"\0").decode(errors="replace")
+                raise RuntimeError(f"host worker {w} (environments {self.bounds[w]}-{self.bounds[w + 1] - 1}) failed: {msg}")
+
+    def _gather(self, name: str, mine: np.ndarray) -> np.ndarray:
+        return np.concatenate([mine] + [v[name] for v in self.views])
+
+    def reset(self, epoch: int, stream: int = 0) -> np.ndarray:
+        seeds = [host_envs.env_seed(self.cfg.seed, s, i, epoch, stream) for s in range(self.cfg.seeds) for i in range(self.n)]
+        for w, v in enumerate(self.views, start=1):
+            v["seeds"][:] = seeds[self.bounds[w]:self.bounds[w + 1]]
+        mine = np.empty((len(self.local), self.obs_size), np.float32)
+
+        def here():
+            for j, env in enumerate(self.local):
+                mine[j] = env.reset(seed=seeds[j])
+
+        self._command(_RESET, here)
+        self.ep_return[:] = 0.0
+        return self._gather("next", mine).reshape(self.cfg.seeds, self.n, self.obs_size)
+
+    def step(self, action: np.ndarray):
+        """As HostEnvs.step: (final obs, reward, terminal, next obs (reset where the episode
+        ended), finished returns per seed)."""
+        flat = np.asarray(action).reshape(self.cfg.seeds * self.n, self.act_size)
+        for w, v in enumerate(self.views, start=1):
+            v["action"][:] = flat[self.bounds[w]:self.bounds[w + 1]]
+        k = len(self.local)
+        mine = {"final": np.empty((k, self.obs_size), np.float32), "next": np.empty((k, self.obs_size), np.float32),
+                "reward": np.empty(k, np.float64), "flags": np.empty((k, 2), np.uint8)}
+
+        def here():  # as a worker steps its share (_serve)
+            for j, env in enumerate(self.local):
+                o, r, term, trunc = env.step(flat[j])
+                mine["final"][j], mine["reward"][j], mine["flags"][j] = o, r, (term, trunc)
+                mine["next"][j] = env.reset() if (term or trunc) else o
+
+        self._command(_STEP, here)
+        shape = (self.cfg.seeds, self.n)
+        final = self._gather("final", mine["final"]).reshape(shape + (self.obs_size,))
+        nxt = self._gather("next", mine["next"]).reshape(shape + (self.obs_size,))
+        r = self._gather("reward", mine["reward"]).reshape(shape)
+        flags = self._gather("flags", mine["flags"]).reshape(shape + (2,)).astype(bool)
+        reward, terminal = r.astype(np.float32), flags[..., 0].astype(np.float32)
+        finished = [[] for _ in range(self.cfg.seeds)]
+        for s in range(self.cfg.seeds):  # the running returns, summed as HostEnvs sums them
+            for i in range(self.n):
+                self.ep_return[s, i] += float(r[s, i])
+                if flags[s, i].any():
+                    finished[s].append(self.ep_return[s, i])
+                    self.ep_return[s, i] = 0.0
+        return final, reward, terminal, nxt, finished
+
+    def close(self):
+        for view, proc in zip(self.views, self.procs):
+            if proc.is_alive():
+                view["ctl"][2] = _QUIT
+                view["ctl"][0] = self.seq + 1
+        view = None  # noqa: F841  (no array may point into a block when it closes)
+        for proc in self.procs:
+            proc.join(timeout=10)
+            if proc.is_alive():
+                proc.kill()
+                proc.join()
+        self.views, self.procs = [], []
+        for block in self.blocks:
+            block.close()
+            block.unlink()
+        self.blocks = []
+        for env in self.local:
+            env.close()
+        self.local = []
