@@ -314,6 +314,15 @@ def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bo
     _check_available(cfg)
     meta = prepare_out(cfg, resume, overwrite)
     hp, fns, train_envs, eval_envs = build(cfg)
+    try:  # the environments (worker processes with host_workers) close however the run ends
+        return _train(cfg, meta, resume, overwrite, hp, fns, train_envs, eval_envs, progress, stream, tensorboard)
+    finally:
+        train_envs.close()
+        eval_envs.close()
+
+
+def _train(cfg, meta, resume, overwrite, hp, fns, train_envs, eval_envs, progress, stream, tensorboard) -> Result:
+    """run's training, on environments already built (run closes them)."""
     check_memory(cfg, hp.obs_size, hp.act_size)
     jax.config.update("jax_default_matmul_precision", cfg.matmul_precision)
 
@@ -351,42 +360,38 @@ def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bo
     # the step it starts at.
     obs = train_envs.reset(done_steps)
     state, action = fns.first_action(state, jnp.asarray(obs))
-    try:
-        while done_steps < cfg.steps:
-            t_train = time.perf_counter()
-            finished = [[] for _ in range(cfg.seeds)]
-            for _ in range(cfg.iters_per_segment):
-                state, action, obs, done_returns = advance(fns, train_envs, state, obs, action)
-                for s, f in enumerate(done_returns):
-                    finished[s].extend(f)
-            analyse = bool(cfg.analysis_every) and (done_steps + cfg.eval_every) // cfg.analysis_every > done_steps // cfg.analysis_every
-            state, m = fns.segment_end(state, analyse)
-            m = jax.device_get(m)
-            timing["train_s"] += time.perf_counter() - t_train
-            t_eval = time.perf_counter()
-            ret, std = evaluate(eval_envs, fns.det_action, state.params["policy"], int(m["env_steps"][0]) // cfg.eval_every)
-            timing["eval_s"] += time.perf_counter() - t_eval
-            m = dict(m, eval_return=ret, eval_return_std=std, eval_env_steps=np.asarray(m["env_steps"]),
-                     train_return=np.array([float(np.mean(f)) if f else 0.0 for f in finished]),
-                     train_episodes=np.array([len(f) for f in finished]))
-            bad = first_nonfinite(m)
-            if bad is not None:
-                raise NonFiniteError(bad[0], bad[1], bad[2], last_ckpt)
-            done_steps = int(m["env_steps"][0])
-            rows.extend(rows_from_metrics(m, cfg, wall()))
-            bar.update(done_steps, float(ret.mean()), float(ret.std()), wall())
-            if out is not None:
-                atomic_write(os.path.join(out, "metrics.csv"), csv_text(rows))
-                if tensorboard:  # from the CSV just written, as runner.run
-                    write_tensorboard(out)
-                if done_steps % ckpt_every == 0 or done_steps >= cfg.steps:
-                    save_policy(out, state.params["policy"])
-                    ckpt.save(mngr, done_steps, state, {
-                        "config": cfg.to_dict(), "env_steps": done_steps, "rows": rows, "wall_s": wall()})
-                    last_ckpt = os.path.join(out, "checkpoints", str(done_steps))
-    finally:
-        train_envs.close()
-        eval_envs.close()
+    while done_steps < cfg.steps:
+        t_train = time.perf_counter()
+        finished = [[] for _ in range(cfg.seeds)]
+        for _ in range(cfg.iters_per_segment):
+            state, action, obs, done_returns = advance(fns, train_envs, state, obs, action)
+            for s, f in enumerate(done_returns):
+                finished[s].extend(f)
+        analyse = bool(cfg.analysis_every) and (done_steps + cfg.eval_every) // cfg.analysis_every > done_steps // cfg.analysis_every
+        state, m = fns.segment_end(state, analyse)
+        m = jax.device_get(m)
+        timing["train_s"] += time.perf_counter() - t_train
+        t_eval = time.perf_counter()
+        ret, std = evaluate(eval_envs, fns.det_action, state.params["policy"], int(m["env_steps"][0]) // cfg.eval_every)
+        timing["eval_s"] += time.perf_counter() - t_eval
+        m = dict(m, eval_return=ret, eval_return_std=std, eval_env_steps=np.asarray(m["env_steps"]),
+                 train_return=np.array([float(np.mean(f)) if f else 0.0 for f in finished]),
+                 train_episodes=np.array([len(f) for f in finished]))
+        bad = first_nonfinite(m)
+        if bad is not None:
+            raise NonFiniteError(bad[0], bad[1], bad[2], last_ckpt)
+        done_steps = int(m["env_steps"][0])
+        rows.extend(rows_from_metrics(m, cfg, wall()))
+        bar.update(done_steps, float(ret.mean()), float(ret.std()), wall())
+        if out is not None:
+            atomic_write(os.path.join(out, "metrics.csv"), csv_text(rows))
+            if tensorboard:  # from the CSV just written, as runner.run
+                write_tensorboard(out)
+            if done_steps % ckpt_every == 0 or done_steps >= cfg.steps:
+                save_policy(out, state.params["policy"])
+                ckpt.save(mngr, done_steps, state, {
+                    "config": cfg.to_dict(), "env_steps": done_steps, "rows": rows, "wall_s": wall()})
+                last_ckpt = os.path.join(out, "checkpoints", str(done_steps))
 
     summary = summarize(rows, cfg.seeds, wall())
     summary["policy_params"] = count_params(jax.tree_util.tree_map(lambda x: x[0], state.params["policy"]))
@@ -426,11 +431,11 @@ def benchmark(cfg: Config, steps: int, warmup: int = 300, probe: int = 200) -> d
     hp, fns, train_envs, eval_envs = build(cfg)
     eval_envs.close()
     jax.config.update("jax_default_matmul_precision", cfg.matmul_precision)
-    state = fns.init(seed_keys(cfg))
-    obs = train_envs.reset(0)
-    state, action = fns.first_action(state, jnp.asarray(obs))
     clock = dict.fromkeys(PARTS, 0.0)
     try:
+        state = fns.init(seed_keys(cfg))
+        obs = train_envs.reset(0)
+        state, action = fns.first_action(state, jnp.asarray(obs))
         for _ in range(warmup):
             state, action, obs, _ = advance(fns, train_envs, state, obs, action)
         np.asarray(action)

@@ -200,7 +200,10 @@ class WorkerEnvs:
                 proc.join()
         self.views, self.procs = [], []
         for block in self.blocks:
-            block.close()
+            try:
+                block.close()
+            except BufferError:  # an error in flight still holds a view of it (its traceback's frames)
+                pass  # the mapping goes with the process; the name goes now
             block.unlink()
         self.blocks = []
         for env in self.local:
