@@ -142,6 +142,68 @@ def spec(name: str, episode_length: Optional[int] = None) -> Spec:
         env.close()
 
 
+def step_envs(envs, actions, final, reward, flags, nxt):
+    """Step each env of `envs` on its row of `actions` and reset the ones whose episode ended, after
+    reading their final observation: into final [k, o], reward [k] (float64), flags [k, 2]
+    (terminated, truncated) and nxt [k, o] (the next observation: the reset one where it ended)."""
+    for j, env in enumerate(envs):
+        obs, reward[j], term, trunc = env.step(actions[j])
+        final[j], flags[j] = obs, (term, trunc)
+        nxt[j] = env.reset() if (term or trunc) else obs
+
+
+class HostEnvs:
+    """cfg.seeds x n host environments of task cfg.env (seed-major), stepped one after another
+    (`_step_all`; nfsac_jax/host_workers.py steps them in processes); each resets itself the step
+    its episode ends, after its final observation was read. Seed s's environments are seeded from
+    (config seed, s, env index, `epoch`, `stream`): they do not depend on how many seeds run."""
+
+    def __init__(self, cfg, n: int):
+        self.cfg, self.n = cfg, n
+        self.envs = [[HostEnv(cfg.env, cfg.episode_length) for _ in range(n)] for _ in range(cfg.seeds)]
+        first = self.envs[0][0]
+        self.obs_size, self.act_size, self.episode_length = first.observation_size, first.action_size, first.episode_length
+        self.ep_return = np.zeros((cfg.seeds, n), np.float64)
+
+    def _reset_all(self, seeds) -> np.ndarray:
+        """Reset every env (seed-major) with its seed -> first observations [seeds * n, o]."""
+        return np.stack([env.reset(seed=seed) for env, seed in zip((e for row in self.envs for e in row), seeds)])
+
+    def _step_all(self, actions, final, reward, flags, nxt):
+        """step_envs over every env (seed-major rows)."""
+        step_envs([env for row in self.envs for env in row], actions, final, reward, flags, nxt)
+
+    def reset(self, epoch: int, stream: int = 0) -> np.ndarray:
+        seeds = [env_seed(self.cfg.seed, s, i, epoch, stream) for s in range(self.cfg.seeds) for i in range(self.n)]
+        obs = self._reset_all(seeds).astype(np.float32).reshape(self.cfg.seeds, self.n, self.obs_size)
+        self.ep_return[:] = 0.0
+        return obs
+
+    def step(self, action: np.ndarray):
+        """-> (final obs, reward, terminal, next obs (reset where the episode ended), finished
+        returns per seed)."""
+        k, shape = self.cfg.seeds * self.n, (self.cfg.seeds, self.n)
+        final, nxt = np.empty((k, self.obs_size), np.float32), np.empty((k, self.obs_size), np.float32)
+        reward, flags = np.empty(k, np.float64), np.empty((k, 2), bool)
+        self._step_all(np.asarray(action).reshape(k, self.act_size), final, reward, flags, nxt)
+        finished = [[] for _ in range(self.cfg.seeds)]
+        for s in range(self.cfg.seeds):  # running returns, summed step by step
+            for i in range(self.n):
+                j = s * self.n + i
+                self.ep_return[s, i] += reward[j]
+                if flags[j].any():
+                    finished[s].append(self.ep_return[s, i])
+                    self.ep_return[s, i] = 0.0
+        obs = (self.obs_size,)
+        return (final.reshape(shape + obs), reward.astype(np.float32).reshape(shape),
+                flags[:, 0].astype(np.float32).reshape(shape), nxt.reshape(shape + obs), finished)
+
+    def close(self):
+        for row in self.envs:
+            for env in row:
+                env.close()
+
+
 def run_episodes(envs, obs, act, steps: int, keep_obs: bool = True):
     """Step `envs` in lockstep from their first observations `obs` [n, o], at most `steps` steps,
     each until its episode ends: `act(obs [n, o], t) -> actions [n, a]` once per step (an ended

@@ -169,53 +169,7 @@ class HostProgram:
         return state, out
 
 
-class HostEnvs:
-    """seeds x n host environments, stepped one after another; each resets itself the step its
-    episode ends, after its final observation was read. Seed s's environments are seeded from
-    (config seed, s, env index, `epoch`): they do not depend on how many seeds run."""
-
-    def __init__(self, cfg: Config, n: int):
-        self.cfg, self.n = cfg, n
-        self.envs = [[host_envs.HostEnv(cfg.env, cfg.episode_length) for _ in range(n)] for _ in range(cfg.seeds)]
-        first = self.envs[0][0]
-        self.obs_size, self.act_size, self.episode_length = first.observation_size, first.action_size, first.episode_length
-        self.ep_return = np.zeros((cfg.seeds, n), np.float64)
-
-    def reset(self, epoch: int, stream: int = 0) -> np.ndarray:
-        obs = np.empty((self.cfg.seeds, self.n, self.obs_size), np.float32)
-        for s, row in enumerate(self.envs):
-            for i, env in enumerate(row):
-                obs[s, i] = env.reset(seed=host_envs.env_seed(self.cfg.seed, s, i, epoch, stream))
-        self.ep_return[:] = 0.0
-        return obs
-
-    def step(self, action: np.ndarray):
-        """-> (final obs, reward, terminal, next obs (reset where the episode ended), finished
-        returns per seed)."""
-        shape = (self.cfg.seeds, self.n)
-        final = np.empty(shape + (self.obs_size,), np.float32)
-        nxt = np.empty_like(final)
-        reward, terminal = np.zeros(shape, np.float32), np.zeros(shape, np.float32)
-        finished = [[] for _ in range(self.cfg.seeds)]
-        for s, row in enumerate(self.envs):
-            for i, env in enumerate(row):
-                obs, r, term, trunc = env.step(action[s, i])
-                final[s, i], reward[s, i], terminal[s, i] = obs, r, float(term)
-                self.ep_return[s, i] += r
-                if term or trunc:
-                    finished[s].append(self.ep_return[s, i])
-                    self.ep_return[s, i] = 0.0
-                    obs = env.reset()
-                nxt[s, i] = obs
-        return final, reward, terminal, nxt, finished
-
-    def close(self):
-        for row in self.envs:
-            for env in row:
-                env.close()
-
-
-def evaluate(eval_envs: HostEnvs, det_action, policy_params, index: int):
+def evaluate(eval_envs: host_envs.HostEnvs, det_action, policy_params, index: int):
     """eval_episodes deterministic episodes per seed, in parallel (the envs of one seed in one
     batch; envs/host.run_episodes steps them): (mean returns [S], stds [S]). Episode e of evaluation
     `index` starts from the same seed in every run."""
@@ -263,8 +217,8 @@ def build(cfg: Config):
     _check_available(cfg)
     # host_workers: the same environments stepped in worker processes (nfsac_jax/host_workers.py);
     # evaluation stays here (its episodes run in lockstep, envs/host.run_episodes)
-    train_envs = (host_workers.WorkerEnvs if cfg.host_workers else HostEnvs)(cfg, cfg.num_envs)
-    eval_envs = HostEnvs(cfg, cfg.eval_episodes)
+    train_envs = (host_workers.WorkerEnvs if cfg.host_workers else host_envs.HostEnvs)(cfg, cfg.num_envs)
+    eval_envs = host_envs.HostEnvs(cfg, cfg.eval_episodes)
     hp = HostProgram(cfg, train_envs.obs_size, train_envs.act_size, train_envs.episode_length)
     return hp, Compiled(hp), train_envs, eval_envs
 
@@ -279,7 +233,7 @@ def pack(obs, action, reward, final, terminal, nxt) -> np.ndarray:
 PARTS = ("fetch", "host_env", "transfer", "call")  # a training step's parts, in order (benchmark's parts_ms)
 
 
-def advance(fns: Compiled, envs: HostEnvs, state: HostState, obs, action, clock: Optional[dict] = None,
+def advance(fns: Compiled, envs: host_envs.HostEnvs, state: HostState, obs, action, clock: Optional[dict] = None,
             wait: bool = False):
     """One training step of every seed: the host environments step on `action`, then the jitted
     call (insert, update, next actions), or under the overlap schedule its two calls (insert and
@@ -458,7 +412,7 @@ def benchmark(cfg: Config, steps: int, warmup: int = 300, probe: int = 200) -> d
             "updates": updates, "host_schedule": cfg.host_schedule, "host_workers": cfg.host_workers}
 
 
-def _probe(fns: Compiled, envs: HostEnvs, state: HostState, obs, action, n: int) -> dict:
+def _probe(fns: Compiled, envs: host_envs.HostEnvs, state: HostState, obs, action, n: int) -> dict:
     """benchmark's parts: n training steps waiting after each part, then an empty call that passes
     the state; ms per iteration."""
     if n < 1:

@@ -2,10 +2,10 @@
 
 The seeds x n environments are split in N + 1 contiguous shares (seed-major). The main process
 steps the first share itself while each of the N workers steps one of the others. A step's host
-time is then about one share's, instead of every environment's one after another. The interface is
-host_runner.HostEnvs' (`reset(epoch, stream)`, `step(action)`, `close()`), and so are the results,
-bit for bit: each environment is built, seeded, stepped and reset exactly as HostEnvs does it
-(tests/test_host_envs.py).
+time is then about one share's, instead of every environment's one after another. `WorkerEnvs` is
+an envs.host.HostEnvs whose environments step elsewhere: HostEnvs' reset and step (seeds, running
+returns) run unchanged over its shares, each stepped by envs.host.step_envs, so the results are
+HostEnvs' bit for bit (tests/test_host_envs.py).
 
 Each worker shares one block of memory with the main process (multiprocessing.shared_memory). The
 main process writes the actions, then a command counter. The worker polls the counter, steps, writes
@@ -71,10 +71,7 @@ def _serve(block: str, task: str, episode_length, k: int, obs: int, act: int):  
                 for j, env in enumerate(envs):
                     v["next"][j] = env.reset(seed=int(v["seeds"][j]))
             else:
-                for j, env in enumerate(envs):
-                    o, r, term, trunc = env.step(v["action"][j])
-                    v["final"][j], v["reward"][j], v["flags"][j] = o, r, (term, trunc)
-                    v["next"][j] = env.reset() if (term or trunc) else o
+                host_envs.step_envs(envs, v["action"], v["final"], v["reward"], v["flags"], v["next"])
             ctl[1] = seen
     except BaseException as err:  # raised by the main process when it next waits for this worker
         msg = f"{type(err).__name__}: {err}".encode()[:_ERR - 1]
@@ -89,15 +86,15 @@ def _serve(block: str, task: str, episode_length, k: int, obs: int, act: int):  
         shm.close()
 
 
-class WorkerEnvs:
-    """host_runner.HostEnvs' environments, stepped in `cfg.host_workers` processes."""
+class WorkerEnvs(host_envs.HostEnvs):
+    """HostEnvs' environments, stepped in a share here and one in each of `cfg.host_workers`
+    processes; HostEnvs' reset and step (seeds, running returns) over these shares."""
 
     def __init__(self, cfg, n: int):
         self.cfg, self.n = cfg, n
         spec = host_envs.spec(cfg.env, cfg.episode_length)
         self.obs_size, self.act_size, self.episode_length = spec.observation_size, spec.action_size, spec.episode_length
-        total = cfg.seeds * n
-        sizes = [len(s) for s in np.array_split(np.arange(total), cfg.host_workers + 1)]
+        sizes = [len(s) for s in np.array_split(np.arange(cfg.seeds * n), cfg.host_workers + 1)]
         self.bounds = np.cumsum([0] + sizes)  # share 0 (this process's), then one per worker
         self.ep_return = np.zeros((cfg.seeds, n), np.float64)
         self.seq = 0
@@ -138,11 +135,7 @@ class WorkerEnvs:
                 msg = bytes(v["error"]).rstrip(b"\0").decode(errors="replace")
                 raise RuntimeError(f"host worker {w} (environments {self.bounds[w]}-{self.bounds[w + 1] - 1}) failed: {msg}")
 
-    def _gather(self, name: str, mine: np.ndarray) -> np.ndarray:
-        return np.concatenate([mine] + [v[name] for v in self.views])
-
-    def reset(self, epoch: int, stream: int = 0) -> np.ndarray:
-        seeds = [host_envs.env_seed(self.cfg.seed, s, i, epoch, stream) for s in range(self.cfg.seeds) for i in range(self.n)]
+    def _reset_all(self, seeds) -> np.ndarray:
         for w, v in enumerate(self.views, start=1):
             v["seeds"][:] = seeds[self.bounds[w]:self.bounds[w + 1]]
         mine = np.empty((len(self.local), self.obs_size), np.float32)
@@ -152,40 +145,15 @@ class WorkerEnvs:
                 mine[j] = env.reset(seed=seeds[j])
 
         self._command(_RESET, here)
-        self.ep_return[:] = 0.0
-        return self._gather("next", mine).reshape(self.cfg.seeds, self.n, self.obs_size)
+        return np.concatenate([mine] + [v["next"] for v in self.views])
 
-    def step(self, action: np.ndarray):
-        """As HostEnvs.step: (final obs, reward, terminal, next obs (reset where the episode
-        ended), finished returns per seed)."""
-        flat = np.asarray(action).reshape(self.cfg.seeds * self.n, self.act_size)
+    def _step_all(self, actions, final, reward, flags, nxt):
         for w, v in enumerate(self.views, start=1):
-            v["action"][:] = flat[self.bounds[w]:self.bounds[w + 1]]
-        k = len(self.local)
-        mine = {"final": np.empty((k, self.obs_size), np.float32), "next": np.empty((k, self.obs_size), np.float32),
-                "reward": np.empty(k, np.float64), "flags": np.empty((k, 2), np.uint8)}
-
-        def here():  # as a worker steps its share (_serve)
-            for j, env in enumerate(self.local):
-                o, r, term, trunc = env.step(flat[j])
-                mine["final"][j], mine["reward"][j], mine["flags"][j] = o, r, (term, trunc)
-                mine["next"][j] = env.reset() if (term or trunc) else o
-
-        self._command(_STEP, here)
-        shape = (self.cfg.seeds, self.n)
-        final = self._gather("final", mine["final"]).reshape(shape + (self.obs_size,))
-        nxt = self._gather("next", mine["next"]).reshape(shape + (self.obs_size,))
-        r = self._gather("reward", mine["reward"]).reshape(shape)
-        flags = self._gather("flags", mine["flags"]).reshape(shape + (2,)).astype(bool)
-        reward, terminal = r.astype(np.float32), flags[..., 0].astype(np.float32)
-        finished = [[] for _ in range(self.cfg.seeds)]
-        for s in range(self.cfg.seeds):  # the running returns, summed as HostEnvs sums them
-            for i in range(self.n):
-                self.ep_return[s, i] += float(r[s, i])
-                if flags[s, i].any():
-                    finished[s].append(self.ep_return[s, i])
-                    self.ep_return[s, i] = 0.0
-        return final, reward, terminal, nxt, finished
+            v["action"][:] = actions[self.bounds[w]:self.bounds[w + 1]]
+        self._command(_STEP, lambda: host_envs.step_envs(self.local, actions, final, reward, flags, nxt))
+        for w, v in enumerate(self.views, start=1):
+            at = slice(self.bounds[w], self.bounds[w + 1])
+            final[at], reward[at], flags[at], nxt[at] = v["final"], v["reward"], v["flags"], v["next"]
 
     def close(self):
         for view, proc in zip(self.views, self.procs):

@@ -334,10 +334,10 @@ def test_worker_envs_step_as_host_envs():
     # host_workers: the same environments, seeded, stepped and reset as HostEnvs does it, bit for bit
     # (7-step episodes: time limits and falls within the 40 steps); 3 envs in 2 shares (2 here, 1 in
     # the worker); a worker that dies is named, not waited for
-    from nfsac_jax import host_runner, host_workers
+    from nfsac_jax import host_workers
 
     cfg = validate(resolve(None, **dict(TINY, seeds=3, episode_length=7, host_workers=1)))
-    serial, workers = host_runner.HostEnvs(cfg, 1), host_workers.WorkerEnvs(cfg, 1)
+    serial, workers = host_envs.HostEnvs(cfg, 1), host_workers.WorkerEnvs(cfg, 1)
     try:
         assert [len(workers.local), len(workers.procs)] == [2, 1]
         np.testing.assert_array_equal(serial.reset(4), workers.reset(4))
