@@ -164,6 +164,28 @@ class Config:
 # Fields that may differ between a checkpoint and a resumed run (devices and host_workers change
 # where the work runs, not its results).
 RESUMABLE_FIELDS = ("steps", "out", "devices", "host_workers")
+# Fields that may differ between two runs of the same training (the run's name and folder, and where
+# the work ran: a sharded run equals the one-device run up to float reduction order).
+SAME_TRAINING_IGNORES = ("preset", "out", "devices", "host_workers")
+
+
+def config_difference(saved: dict, cfg: Config, ignore=RESUMABLE_FIELDS) -> Optional[str]:
+    """None if the config dict `saved` (a run's config.json, a checkpoint's) is `cfg` in every field
+    but those of `ignore`; else the first field that differs, as 'name: checkpoint has X, this run has Y'.
+    A field newer than `saved` counts as its default (a new field's default keeps the old behaviour)."""
+    current = cfg.to_dict()
+    defaults = Config().to_dict()
+    for name, value in current.items():
+        if name in ignore:
+            continue
+        old = saved.get(name, defaults[name])
+        if isinstance(old, list):
+            old = list(old)
+        if isinstance(value, tuple):
+            value = list(value)
+        if old != value:
+            return f"{name}: checkpoint has {old!r}, this run has {value!r}"
+    return None
 
 
 # ---------------------------------------------------------------- presets

@@ -38,7 +38,7 @@ from nfsac_jax import sweep as sweep_lib
 from nfsac_jax import toy_metrics
 from nfsac_jax.analysis import count_params
 from nfsac_jax.tensorboard import write_run as write_tensorboard
-from nfsac_jax.config import RESUMABLE_FIELDS, Config, ConfigError, replay_bytes, validate
+from nfsac_jax.config import Config, ConfigError, config_difference, replay_bytes, validate
 from nfsac_jax.trainer import METRICS, WATCHED, Program
 
 # eval_env_steps: the env step of the evaluated policy (= env_steps with eval_mode "end"; earlier with
@@ -110,23 +110,6 @@ def _check_writable(folder: str) -> None:
         raise ConfigError("out", f"cannot write to {folder!r} ({probe!r}: {err.strerror or err})") from None
 
 
-def _config_diff(saved: dict, cfg: Config) -> Optional[str]:
-    current = cfg.to_dict()
-    defaults = Config().to_dict()
-    for name, value in current.items():
-        if name in RESUMABLE_FIELDS:
-            continue
-        # a field newer than the checkpoint counts as its default
-        old = saved.get(name, defaults[name])
-        if isinstance(old, list):
-            old = list(old)
-        if isinstance(value, tuple):
-            value = list(value)
-        if old != value:
-            return f"{name}: checkpoint has {old!r}, this run has {value!r}"
-    return None
-
-
 def _device_memory_bytes() -> Optional[int]:
     dev = jax.local_devices()[0]  # one of this process's own (the first global one may be another's)
     try:
@@ -170,7 +153,7 @@ def prepare_out(cfg: Config, resume: bool, overwrite: bool) -> Optional[dict]:
             _, meta = ckpt.restore_meta(os.path.join(out, "checkpoints"))
         except ckpt.CheckpointError as err:
             raise ConfigError("resume", str(err)) from None
-        diff = _config_diff(meta["config"], cfg)
+        diff = config_difference(meta["config"], cfg)
         if diff:
             raise ConfigError("resume", f"config differs from the checkpoint's: {diff}")
         if cfg.steps < meta["env_steps"]:

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 from typing import Optional
 
 from nfsac_jax import sweep as sweep_lib
-from nfsac_jax.config import Config, ConfigError, validate
+from nfsac_jax.config import Config, ConfigError, config_difference, validate
 
 PLAN = "sweep.json"
 
@@ -264,7 +264,7 @@ def _prepare(cfg: Config, grid, settings, resume: bool, overwrite: bool) -> list
     if plan.get("structural") != _json_grid(grid):
         raise ConfigError("resume", f"sweep: the folder's structural grid is {plan.get('structural')}, "
                           f"this run's {_json_grid(grid)}")
-    diff = runner._config_diff(plan["config"], cfg)
+    diff = config_difference(plan["config"], cfg)
     if diff:
         raise ConfigError("resume", f"config differs from the sweep's: {diff}")
     todo = []

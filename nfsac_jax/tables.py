@@ -1,7 +1,10 @@
 """The paper's tables from run folders: best average return, mean +- std over seeds, as Markdown and CSV.
 
 A run folder belongs to a table cell through its preset name, f"{row}-{agent}-{protocol}"
-(experiments/). Reads run folders only; never trains.
+(experiments/). A cell with no run of its own preset takes a run of another preset that is the same
+training (its config.json equal to the cell's preset in every field but the name, the folder and
+where it ran: config.SAME_TRAINING_IGNORES), and says whose: e.g. the ablation's average-base hopper
+is the MuJoCo table's hopper SAC-NF, so that one run fills both. Reads run folders only; never trains.
 """
 from __future__ import annotations
 
@@ -10,6 +13,7 @@ import io
 import json
 import math
 import os
+from typing import Optional
 
 # table -> (module of experiments with the rows, columns (agent, header), parameter-ratio pair)
 TABLES = {
@@ -94,6 +98,28 @@ def summary_from_metrics(folder: str, wall_s: float = float("nan")) -> tuple[dic
         return summary, evaluated
     summary = dict(summarize(rows, int(config["seeds"]), wall_s=wall_s), policy_params=None)
     return summary, evaluated
+
+
+def _same_training(preset: str, runs: dict[str, str], configs: dict) -> Optional[tuple[str, str]]:
+    """(other preset, its folder) of a run that trained exactly what `preset` would (a finished one
+    before an unfinished one), or None. `configs` caches the runs' config.json by folder."""
+    from nfsac_jax.config import SAME_TRAINING_IGNORES, ConfigError, config_difference, resolve
+
+    try:
+        cfg = resolve(preset)
+    except ConfigError:  # no such preset (a column some rows lack)
+        return None
+    found = []
+    for other, folder in sorted(runs.items()):
+        path = os.path.join(folder, "config.json")
+        if other == preset or not os.path.exists(path):  # (a structural sweep's folder has none)
+            continue
+        if folder not in configs:
+            with open(path) as f:
+                configs[folder] = json.load(f)
+        if config_difference(configs[folder], cfg, ignore=SAME_TRAINING_IGNORES) is None:
+            found.append((not os.path.exists(os.path.join(folder, "summary.json")), other, folder))
+    return min(found)[1:] if found else None
 
 
 def _cell(s: dict) -> str:
@@ -223,10 +249,14 @@ def build(table: str, roots, protocol: str = "fast") -> tuple[str, str, list[dic
     records = []
     header = ["task"] + [h for _, h in columns] + (["policy params NF/SAC"] if ratio else [])
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    configs: dict = {}
     for row in _rows_of(table):
         cells, rec, params = [row], {"task": row, "protocol": protocol}, {}
         for agent, head in columns:
-            folder = runs.get(f"{row}-{agent}-{protocol}")
+            preset = f"{row}-{agent}-{protocol}"
+            folder, shared = runs.get(preset), None
+            if folder is None and (same := _same_training(preset, runs, configs)):
+                shared, folder = same
             if folder is None:
                 cells.append("-")
                 continue
@@ -237,6 +267,9 @@ def build(table: str, roots, protocol: str = "fast") -> tuple[str, str, list[dic
             elif not s["finished"]:
                 cell += (f" (unfinished: {s['env_steps'] / 1000:.0f}k steps, "
                          f"evaluated to {s['evaluated_steps'] / 1000:.0f}k)")
+            if shared:
+                cell += f" (the {shared} run: the same training)"
+                rec[f"{head}_run"] = shared
             cells.append(cell)
             if "settings" in s:  # a sweep: one mean +- std per setting
                 from nfsac_jax.sweep import label
@@ -264,5 +297,6 @@ def build(table: str, roots, protocol: str = "fast") -> tuple[str, str, list[dic
     note = (f"\nBest average evaluation return (deterministic policy), mean +- std over seeds; "
             f"protocol {protocol}. A cell marked unfinished is read from the metrics.csv of a run that has "
             f"not finished (no summary.json): its best evaluation so far, with the environment steps trained and those of the last "
-            f"evaluated policy.\n")
+            f"evaluated policy. A cell marked 'the same training' is the run of the preset it names, whose "
+            f"config equals this cell's preset but for its name.\n")
     return "\n".join(lines) + "\n" + note, buf.getvalue(), records

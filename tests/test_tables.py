@@ -8,11 +8,12 @@ from nfsac_jax.cli import main
 from nfsac_jax.tables import build
 
 
-def fake_run(root, preset, returns, params, steps=1_003_520):
+def fake_run(root, preset, returns, params, steps=1_003_520, config=None):
     d = os.path.join(root, preset)
     os.makedirs(d)
-    json.dump({"preset": preset, "env": preset.split("-")[0], "policy": "radial", "flows": 5, "seeds": len(returns)},
-              open(os.path.join(d, "config.json"), "w"))
+    config = config or {"preset": preset, "env": preset.split("-")[0], "policy": "radial", "flows": 5,
+                        "seeds": len(returns)}
+    json.dump(config, open(os.path.join(d, "config.json"), "w"))
     mean = sum(returns) / len(returns)
     std = (sum((r - mean) ** 2 for r in returns) / len(returns)) ** 0.5
     json.dump({"max_eval_return_mean": mean, "max_eval_return_std": std, "env_steps": steps,
@@ -39,6 +40,39 @@ def test_mujoco_table_cells_and_param_ratio(tmp_path):
     assert text.splitlines()[0].startswith("task,")
     md_paper, _, _ = build("mujoco", [root], "paper")
     assert "| hopper | - | - | - | - | - |" in md_paper
+
+
+def test_a_cell_takes_the_run_of_another_preset_that_is_the_same_training(tmp_path):
+    from nfsac_jax.config import resolve
+
+    def run_config(preset, **changes):  # what a run of the preset writes as config.json
+        return dict(resolve(preset).to_dict(), out=f"runs/{preset}", **changes)
+
+    root = str(tmp_path)
+    fake_run(root, "hopper-sacnf-gpu", [3300.0, 3500.0], 3_871, config=run_config("hopper-sacnf-gpu"))
+    # a run from before a field existed (its default keeps the old behaviour) still counts; one
+    # trained where the work ran differently (host workers, devices) too
+    old = run_config("humanoid-sac-gpu", host_workers=4)
+    del old["train_resets"]
+    fake_run(root, "humanoid-sac-gpu", [5000.0, 5200.0], 90_000, config=old)
+    # a run of the same preset trained for fewer steps is another training: not shared
+    fake_run(root, "walker2d-sacnf-gpu", [900.0, 1100.0], 7_732, steps=501_760,
+             config=run_config("walker2d-sacnf-gpu", steps=501_760))
+    md, _, records = build("ablation", [root], "gpu")
+    assert "| ablation_hopper | - | 3400 +- 100 (the hopper-sacnf-gpu run: the same training) |" in md
+    assert "| ablation_walker2d | - | - |" in md
+    rec = [r for r in records if r["task"] == "ablation_hopper"][0]
+    assert rec["average_run"] == "hopper-sacnf-gpu" and rec["average_mean"] == 3400.0
+    assert "conditional_run" not in rec
+    md, _, _ = build("pybullet", [root], "gpu")
+    assert "| pybullet_humanoid | 5100 +- 100 (the humanoid-sac-gpu run: the same training) | - | - | - |" in md
+    md, _, _ = build("mujoco", [root], "gpu")  # its own preset's cells: no note
+    assert "| hopper | - | 3400 +- 100 | - | - | - |" in md
+    # a run of the cell's own preset wins over the shared one
+    fake_run(root, "ablation_hopper-average-gpu", [3000.0, 3200.0], 3_871,
+             config=run_config("ablation_hopper-average-gpu"))
+    md, _, _ = build("ablation", [root], "gpu")
+    assert "| ablation_hopper | - | 3100 +- 100 |" in md
 
 
 def test_table_command_and_curves_figure(tmp_path, capsys):
