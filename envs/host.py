@@ -186,14 +186,10 @@ class HostEnvs:
         final, nxt = np.empty((k, self.obs_size), np.float32), np.empty((k, self.obs_size), np.float32)
         reward, flags = np.empty(k, np.float64), np.empty((k, 2), bool)
         self._step_all(np.asarray(action).reshape(k, self.act_size), final, reward, flags, nxt)
-        finished = [[] for _ in range(self.cfg.seeds)]
-        for s in range(self.cfg.seeds):  # running returns, summed step by step
-            for i in range(self.n):
-                j = s * self.n + i
-                self.ep_return[s, i] += reward[j]
-                if flags[j].any():
-                    finished[s].append(self.ep_return[s, i])
-                    self.ep_return[s, i] = 0.0
+        self.ep_return += reward.reshape(shape)  # running returns, summed step by step (float64)
+        ended = flags.any(axis=1).reshape(shape)
+        finished = [list(self.ep_return[s][ended[s]]) for s in range(self.cfg.seeds)]
+        self.ep_return[ended] = 0.0
         obs = (self.obs_size,)
         return (final.reshape(shape + obs), reward.astype(np.float32).reshape(shape),
                 flags[:, 0].astype(np.float32).reshape(shape), nxt.reshape(shape + obs), finished)

@@ -326,7 +326,7 @@ def test_bench_host_rows_per_optimizer_layout(monkeypatch):
     timed.clear()
     out = bench_host.run(["--presets", "gym_hopper-sac-paper", "--host-workers", "0,2"])
     assert list(out["rows"]) == [f"gym_hopper-sac-paper host_workers={n}" for n in (0, 2)] and len(timed) == 2
-    with pytest.raises(ConfigError, match="host_workers.*integers >= 0, got 'two'"):
+    with pytest.raises(ConfigError, match=r"host_workers.*'0,two' is not a comma list of integers >= 0"):
         bench_host.run(["--presets", "gym_hopper-sac-paper", "--host-workers", "0,two"])
 
 

@@ -17,6 +17,17 @@ BENCHMARKS = {
 }
 
 
+def counts(field: str, text: str, minimum: int = 1) -> list[int]:
+    """A comma list of integers >= minimum ('' is none), or ConfigError naming the field."""
+    from nfsac_jax.config import ConfigError
+
+    parts = [x.strip() for x in text.split(",") if x.strip()]
+    if not all(x.isdigit() and int(x) >= minimum for x in parts):
+        allowed = "positive integers (e.g. 1,64)" if minimum == 1 else f"integers >= {minimum} (e.g. {minimum},4)"
+        raise ConfigError(field, f"{text!r} is not a comma list of {allowed}")
+    return [int(x) for x in parts]
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] in ("-h", "--help"):

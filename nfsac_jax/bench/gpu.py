@@ -24,6 +24,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from nfsac_jax.bench import counts
+
 
 def _peak_gib():
     try:
@@ -43,13 +45,13 @@ def _timed(fn, *args, repeats=3):
     return min(ts), out
 
 
-def env_rates(env_name, counts, steps=100):
+def env_rates(env_name, env_counts, steps=100):
     """Environment steps/s of the task alone (random actions, jitted scan, no policy)."""
     import envs
 
     env = envs.AutoReset(envs.make(env_name))
     out = {}
-    for n in counts:
+    for n in env_counts:
         state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), n))
 
         @jax.jit
@@ -362,16 +364,6 @@ def _markdown(res):
     return "\n".join(lines) + "\n"
 
 
-def _counts(field, text):
-    """A comma list of positive seed counts ('' is none), or ConfigError naming the field."""
-    from nfsac_jax.config import ConfigError
-
-    parts = [x.strip() for x in text.split(",") if x.strip()]
-    if not all(x.isdigit() and int(x) >= 1 for x in parts):
-        raise ConfigError(field, f"{text!r} is not a comma list of positive integers (e.g. 1,64)")
-    return [int(x) for x in parts]
-
-
 def run(argv):
     from nfsac_jax.config import resolve, validate
 
@@ -416,9 +408,9 @@ def run(argv):
                    eval_episodes=args.eval_episodes, alpha=0.05, matmul_precision=precisions[0],
                    eval_mode=args.eval_modes.split(",")[0], train_resets=args.train_resets.split(",")[0],
                    optimizer_layout=args.optimizer_layouts.split(",")[0])
-    gauss, flows = _counts("--seeds", args.seeds), _counts("--nf-seeds", args.nf_seeds)
-    peer = _counts("--rejax-seeds", args.rejax_seeds)
-    part_counts = [] if args.skip_parts else _counts("--parts-seeds", args.parts_seeds)
+    gauss, flows = counts("--seeds", args.seeds), counts("--nf-seeds", args.nf_seeds)
+    peer = counts("--rejax-seeds", args.rejax_seeds)
+    part_counts = [] if args.skip_parts else counts("--parts-seeds", args.parts_seeds)
     for mode in args.eval_modes.split(","):  # bad values fail here, before any compilation
         validate(dataclasses.replace(base, eval_mode=mode))
     for resets in args.train_resets.split(","):

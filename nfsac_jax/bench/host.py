@@ -11,14 +11,7 @@ from __future__ import annotations
 
 import argparse
 
-
-def _count(field: str, text: str) -> int:
-    from nfsac_jax.config import ConfigError
-
-    try:
-        return int(text)
-    except ValueError:
-        raise ConfigError(field, f"expected comma-separated integers >= 0, got {text!r}") from None
+from nfsac_jax.bench import counts
 
 
 def run(argv: list[str]) -> dict:
@@ -49,7 +42,7 @@ def run(argv: list[str]) -> dict:
     variants = [{}]  # the fields given side by side: one row per combination, named by them
     for field, given in (("optimizer_layout", args.optimizer_layouts), ("host_schedule", args.host_schedules),
                          ("host_workers", args.host_workers)):
-        values = [_count(field, x) if field == "host_workers" else x for x in given.split(",") if x]
+        values = counts(field, given, minimum=0) if field == "host_workers" else [x for x in given.split(",") if x]
         if values:
             variants = [dict(v, **{field: x}) for v in variants for x in values]
     for name in args.presets.split(","):
