@@ -43,6 +43,8 @@
 #                 calls on the warm machine, e.g. SEQ="train --quiet --preset halfcheetah-sacnf-gpu --out
 #                 /tmp/runs/mujoco/halfcheetah-sacnf-gpu
 #                 train --quiet --preset halfcheetah-sac-gpu --out /tmp/runs/mujoco/halfcheetah-sac-gpu"
+#                 Measured 2026-12-22 (one H100, that pair): 704 s and 736 s, covered by `seq 560` and
+#                 two `monitor` calls (560, 585 s; the second ended with the queue at 421 s).
 #   host SECS     issue 22's host-runner measurement: `nfsac bench host` (5 seeds, both gym_hopper
 #                 paper presets, each with the Adam layouts $HOST_LAYOUTS (default flat), the
 #                 schedules $HOST_SCHEDULES (default serial,overlap) and the host worker counts
