@@ -156,7 +156,8 @@ class HostEnvs:
     """cfg.seeds x n host environments of task cfg.env (seed-major), stepped one after another
     (`_step_all`; nfsac_jax/host_workers.py steps them in processes); each resets itself the step
     its episode ends, after its final observation was read. Seed s's environments are seeded from
-    (config seed, s, env index, `epoch`, `stream`): they do not depend on how many seeds run."""
+    (config seed, first_seed + s, env index, `epoch`, `stream`): they do not depend on how many seeds
+    run."""
 
     def __init__(self, cfg, n: int):
         self.cfg, self.n = cfg, n
@@ -174,7 +175,8 @@ class HostEnvs:
         step_envs([env for row in self.envs for env in row], actions, final, reward, flags, nxt)
 
     def reset(self, epoch: int, stream: int = 0) -> np.ndarray:
-        seeds = [env_seed(self.cfg.seed, s, i, epoch, stream) for s in range(self.cfg.seeds) for i in range(self.n)]
+        seeds = [env_seed(self.cfg.seed, self.cfg.first_seed + s, i, epoch, stream) for s in range(self.cfg.seeds)
+                 for i in range(self.n)]
         obs = self._reset_all(seeds).astype(np.float32).reshape(self.cfg.seeds, self.n, self.obs_size)
         self.ep_return[:] = 0.0
         return obs

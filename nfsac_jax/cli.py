@@ -5,6 +5,7 @@
     nfsac table  mujoco|sparse|pybullet|ablation|toy [ROOT]  the paper's tables (toy: per-seed measures)
     nfsac analyse RUN_DIR                                 policy-shape analysis (gap statistic, moments, KL)
     nfsac brax-sac --task T --seeds N --out DIR           Brax's SAC on our task, as our run folder
+    nfsac merge --out DIR PART...                         one run folder from runs of other seeds (--first-seed)
     nfsac render RUN_DIR [--seed N] [--out FILE.gif|.mp4]  a video of the run's policy
     nfsac tensorboard RUN_DIR...                          TensorBoard event files from metrics.csv
     nfsac bench  flows|update|gpu|sweep|host              benchmarks, JSON on stdout
@@ -32,6 +33,7 @@ _TRAIN_FLAGS = [
     ("--critic", "critic", str, "q (twin Q + target Q) | v (V + target V, Algorithm 1)"),
     ("--seeds", "seeds", int, "number of seeds, vmapped in one program"),
     ("--seed", "seed", int, "base random seed"),
+    ("--first-seed", "first_seed", int, "train seeds first_seed.. of a larger run (parts for nfsac merge)"),
     ("--steps", "steps", int, "environment steps per seed"),
     ("--num-envs", "num_envs", int, "environments per seed stepped each iteration"),
     ("--updates-per-iter", "updates_per_iter", int, "gradient updates per iteration"),
@@ -164,6 +166,10 @@ def build_parser() -> argparse.ArgumentParser:
     ren.add_argument("--size", default="320,240", help="width,height in pixels")
     ren.add_argument("--fps", type=int, default=30)
     ren.add_argument("--out", help="FILE.gif or FILE.mp4 (default: RUN/seed{N}.gif)")
+    mrg = sub.add_parser("merge", help="one run folder from finished runs of the same training that hold "
+                         "other seeds (trained with --first-seed)")
+    mrg.add_argument("parts", nargs="+", help="run folders, e.g. of --seeds 2 --first-seed 0 and --seeds 3 --first-seed 2")
+    mrg.add_argument("--out", required=True, help="the merged run folder (new, or an empty folder)")
     tb = sub.add_parser("tensorboard", help="TensorBoard event files of a run's metrics.csv (RUN/tensorboard/)")
     tb.add_argument("runs", nargs="+", help="run folders")
     bench = sub.add_parser("bench", help="benchmarks (JSON on stdout)")
@@ -374,6 +380,19 @@ def _cmd_tensorboard(args) -> int:
     return 0
 
 
+def _cmd_merge(args) -> int:
+    from nfsac_jax.config import ConfigError
+    from nfsac_jax.merge import merge
+
+    try:
+        s = merge(args.out, args.parts)
+    except ConfigError as err:
+        return _bad(str(err))
+    print(f"merged {len(args.parts)} runs into {args.out}: {len(s['per_seed_max_eval_return'])} seeds, best eval "
+          f"return {s['max_eval_return_mean']:.2f} +- {s['max_eval_return_std']:.2f}")
+    return 0
+
+
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv[:1] == ["brax-sac"]:  # its own parser: argparse's REMAINDER drops a leading --flag
@@ -394,6 +413,8 @@ def main(argv=None) -> int:
         return _cmd_render(args)
     if args.command == "tensorboard":
         return _cmd_tensorboard(args)
+    if args.command == "merge":
+        return _cmd_merge(args)
     if args.command == "bench":
         from nfsac_jax.bench import main as bench_main
 

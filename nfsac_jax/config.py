@@ -47,6 +47,7 @@ class Config:
     # how much
     seeds: int = 5
     seed: int = 0
+    first_seed: int = 0                  # seed i trains as seed first_seed + i of a larger run (nfsac merge)
     steps: int = 1_000_000               # environment steps per seed
     num_envs: int = 1                    # environments stepped per iteration, per seed
     updates_per_iter: int = 1            # gradient updates per iteration (UTD = this / num_envs)
@@ -169,9 +170,11 @@ RESUMABLE_FIELDS = ("steps", "out", "devices", "host_workers")
 SAME_TRAINING_IGNORES = ("preset", "out", "devices", "host_workers")
 
 
-def config_difference(saved: dict, cfg: Config, ignore=RESUMABLE_FIELDS) -> Optional[str]:
+def config_difference(saved: dict, cfg: Config, ignore=RESUMABLE_FIELDS,
+                      labels=("checkpoint", "this run")) -> Optional[str]:
     """None if the config dict `saved` (a run's config.json, a checkpoint's) is `cfg` in every field
-    but those of `ignore`; else the first field that differs, as 'name: checkpoint has X, this run has Y'.
+    but those of `ignore`; else the first field that differs, as 'name: checkpoint has X, this run has Y'
+    (`labels` name the two).
     A field newer than `saved` counts as its default (a new field's default keeps the old behaviour)."""
     current = cfg.to_dict()
     defaults = Config().to_dict()
@@ -184,7 +187,7 @@ def config_difference(saved: dict, cfg: Config, ignore=RESUMABLE_FIELDS) -> Opti
         if isinstance(value, tuple):
             value = list(value)
         if old != value:
-            return f"{name}: checkpoint has {old!r}, this run has {value!r}"
+            return f"{name}: {labels[0]} has {old!r}, {labels[1]} has {value!r}"
     return None
 
 
@@ -310,7 +313,7 @@ def validate(cfg: Config) -> Config:
                           f"(this process steps a share too, each share one environment at least), got {cfg.host_workers}")
     for name in ("analysis_states", "analysis_samples"):
         _int_at_least(name, getattr(cfg, name), 1)
-    for name in ("seed", "start_steps", "checkpoint_every", "analysis_every"):
+    for name in ("seed", "first_seed", "start_steps", "checkpoint_every", "analysis_every"):
         _int_at_least(name, getattr(cfg, name), 0)
     if cfg.episode_length is not None:
         _int_at_least("episode_length", cfg.episode_length, 1)

@@ -307,9 +307,9 @@ class Compiled:
     drain: Any
 
 
-# Fields only the host loop reads (how long, where to, how often to checkpoint): runs that differ
-# in these alone trace and compile the same programs.
-HOST_LOOP_FIELDS = ("steps", "out", "checkpoint_every", "keep", "devices")
+# Fields only the host loop reads (how long, where to, how often to checkpoint, which seeds' keys it
+# passes in): runs that differ in these alone trace and compile the same programs.
+HOST_LOOP_FIELDS = ("steps", "out", "checkpoint_every", "keep", "devices", "first_seed")
 _COMPILED: "collections.OrderedDict[tuple, Compiled]" = collections.OrderedDict()
 _COMPILED_KEEP = 4  # programs kept (an MJX program holds its executables: tens of MB)
 
@@ -439,11 +439,11 @@ def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bo
     # toy tasks: the per-seed measures of the sampled policy (goals reached per seed, pitfall
     # outcome shares), so a sweep can be ranked by them (nfsac table toy)
     if swept:  # per setting, each measured with its seeds' plain-run keys
-        for point, fields in zip(summary["settings"], toy_metrics.summary_fields(program, policy, cfg.env,
-                                                                                 seeds=cfg.seeds)):
+        for point, fields in zip(summary["settings"], toy_metrics.summary_fields(
+                program, policy, cfg.env, seeds=cfg.seeds, first_seed=cfg.first_seed)):
             point.update(fields)
     else:
-        summary.update(toy_metrics.summary_fields(program, policy, cfg.env))
+        summary.update(toy_metrics.summary_fields(program, policy, cfg.env, first_seed=cfg.first_seed))
     if out is not None:
         if primary:
             atomic_write(os.path.join(out, "summary.json"), json.dumps(summary, indent=2))

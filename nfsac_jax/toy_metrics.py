@@ -195,14 +195,15 @@ def seed_report(program, params, task_name: str, episodes: int = EPISODES, key: 
 
 
 def sweep_reports(program, params, task_name: str, seeds: int, episodes: int = EPISODES, key: int = 0,
-                  modes: bool = True) -> list:
+                  modes: bool = True, first_seed: int = 0) -> list:
     """`seed_report` of every setting of a sweep run (params with a leading agent axis, agent
     a = setting * seeds + seed): one dict per setting, in agent order, each what `seed_report` gives
-    for that setting's `seeds` agents alone (the same keys per seed), from one rollout of all agents."""
+    for that setting's `seeds` agents alone (the same keys per seed), from one rollout of all agents.
+    first_seed: the run's (config.first_seed): seed s is measured as seed first_seed + s."""
     agents = _n_seeds(params)
     if seeds < 1 or agents % seeds:
         raise ValueError(f"seeds: must divide the {agents} agents, got {seeds!r}")
-    ids = np.arange(agents) % seeds
+    ids = np.arange(agents) % seeds + first_seed
     rep = seed_report(program, params, task_name, episodes, key, modes, seed_ids=ids, group=seeds)
     out = []
     for i in range(agents // seeds):
@@ -214,14 +215,17 @@ def sweep_reports(program, params, task_name: str, seeds: int, episodes: int = E
 
 
 def summary_fields(program, params, task_name: str, episodes: int = EPISODES, key: int = 0,
-                   seeds: int | None = None):
+                   seeds: int | None = None, first_seed: int = 0):
     """The per-seed measures runner.py adds to summary.json of a toy run (no gap statistic: it would
     add its compile to every run); {} for other tasks. four_goals adds goals_reached_mean too.
-    `seeds` given (a sweep run): a list, one dict per setting (`sweep_reports`), for its summary."""
+    `seeds` given (a sweep run): a list, one dict per setting (`sweep_reports`), for its summary.
+    first_seed (config.first_seed): seed s is measured with seed first_seed + s's keys, so a run of
+    seeds k.. reports what those seeds report in a larger run."""
     if task_name not in TASKS:
         return {} if seeds is None else []
-    parts = ([seed_report(program, params, task_name, episodes, key, modes=False)] if seeds is None
-             else sweep_reports(program, params, task_name, seeds, episodes, key, modes=False))
+    ids = first_seed + np.arange(_n_seeds(params))
+    parts = ([seed_report(program, params, task_name, episodes, key, modes=False, seed_ids=ids)] if seeds is None
+             else sweep_reports(program, params, task_name, seeds, episodes, key, modes=False, first_seed=first_seed))
     if task_name == "four_goals":
         for out in parts:
             out["goals_reached_mean"] = float(np.mean(out["goals_reached_per_seed"]))

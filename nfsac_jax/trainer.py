@@ -572,6 +572,7 @@ def make_train(cfg: Config):
 
 
 def seed_keys(cfg: Config):
-    """One key per seed, by fold_in: seed i's run does not depend on how many seeds run with it."""
+    """One key per seed, by fold_in: seed i's run does not depend on how many seeds run with it, and
+    is seed first_seed + i of a larger run (runs of seeds 0..k-1 and k..n-1 merge into one: merge.py)."""
     base = jax.random.PRNGKey(cfg.seed)
-    return jax.vmap(lambda i: jax.random.fold_in(base, i))(jnp.arange(cfg.seeds))
+    return jax.vmap(lambda i: jax.random.fold_in(base, i))(jnp.arange(cfg.seeds) + cfg.first_seed)

@@ -32,6 +32,7 @@ BASE = ["train", "--steps", "100", "--eval-every", "100", "--seeds", "1", "--qui
     (["--matmul-precision", "tf32"], "matmul_precision"),
     (["--train-resets", "bogus"], "train_resets: got 'bogus'; allowed: fresh, segment"),
     (["--gamma", "1.5"], "gamma"),
+    (["--first-seed", "-1"], "first_seed"),
     (["--bogus"], "unrecognized"),
 ])
 def test_bad_input_one_line_exit_2(flags, field, capsys, compiles):

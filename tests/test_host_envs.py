@@ -330,6 +330,14 @@ def test_bench_host_rows_per_optimizer_layout(monkeypatch):
         bench_host.run(["--presets", "gym_hopper-sac-paper", "--host-workers", "0,two"])
 
 
+def test_first_seed_seeds_the_envs_of_that_seed():
+    # a run of seeds 2.. (--first-seed 2, for nfsac merge) resets its envs as seeds 2.. of a larger run
+    whole = host_envs.HostEnvs(validate(resolve(None, **dict(TINY, seeds=3))), 2)
+    part = host_envs.HostEnvs(validate(resolve(None, **dict(TINY, seeds=1, first_seed=2))), 2)
+    np.testing.assert_array_equal(part.reset(4)[0], whole.reset(4)[2])
+    assert not np.array_equal(whole.reset(4)[0], whole.reset(4)[2])
+
+
 def test_worker_envs_step_as_host_envs():
     # host_workers: the same environments, seeded, stepped and reset as HostEnvs does it, bit for bit
     # (7-step episodes: time limits and falls within the 40 steps); 3 envs in 2 shares (2 here, 1 in
