@@ -45,6 +45,11 @@
 #                 train --quiet --preset halfcheetah-sac-gpu --out /tmp/runs/mujoco/halfcheetah-sac-gpu"
 #                 Measured 2026-12-22 (one H100, that pair): 704 s and 736 s, covered by `seq 560` and
 #                 two `monitor` calls (560, 585 s; the second ended with the queue at 421 s).
+#                 A 5-seed cell too long for one session (humanoid_rllab, 3M steps) runs as parts, one
+#                 per session, e.g. SEQ="train --quiet --preset humanoid_rllab-sacnf-gpu --seeds 2
+#                 --first-seed 0 --out /tmp/runs/parts/humanoid_rllab-sacnf-gpu-s01" (then -s23 with
+#                 --first-seed 2, -s4 with --seeds 1 --first-seed 4); here, once all are back:
+#                 nfsac merge --out runs/mujoco/humanoid_rllab-sacnf-gpu S01 S23 S4
 #   host SECS     issue 22's host-runner measurement: `nfsac bench host` (5 seeds, both gym_hopper
 #                 paper presets, each with the Adam layouts $HOST_LAYOUTS (default flat), the
 #                 schedules $HOST_SCHEDULES (default serial,overlap) and the host worker counts
