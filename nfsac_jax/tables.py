@@ -29,7 +29,8 @@ TABLES = {
 def find_runs(roots) -> dict[str, str]:
     """preset name -> run folder (the most recently finished one if several). A preset with no
     finished folder (summary.json) maps to its newest unfinished one (metrics.csv only: a run
-    stopped or still going), read by `_summary_of`; finished folders always win."""
+    stopped or still going), read by `_summary_of`; finished folders always win, and a part of a
+    larger run (config first_seed > 0: README, --first-seed) only where nothing else is there."""
     from nfsac_jax import structural
 
     found, unfinished = {}, {}
@@ -38,18 +39,19 @@ def find_runs(roots) -> dict[str, str]:
             if structural.PLAN in files:  # a structural sweep counts as one run, of its shared preset
                 dirs[:] = []  # its runs are read through it (structural.summary_of)
                 stamp = "summary.json" if "summary.json" in files else structural.PLAN
-                preset = structural.read_plan(folder)["config"].get("preset")
+                preset, part = structural.read_plan(folder)["config"].get("preset"), False
             else:
                 stamp = "summary.json" if "summary.json" in files else "metrics.csv"
                 if "config.json" not in files or stamp not in files:
                     continue
                 with open(os.path.join(folder, "config.json")) as f:
-                    preset = json.load(f).get("preset")
+                    config = json.load(f)
+                preset, part = config.get("preset"), bool(config.get("first_seed"))
             pool = found if stamp == "summary.json" else unfinished
-            mtime = lambda d: os.path.getmtime(os.path.join(d, stamp))  # noqa: E731
-            if preset and (preset not in pool or mtime(folder) > mtime(pool[preset])):
-                pool[preset] = folder
-    return {**unfinished, **found}
+            rank = lambda d, part: (not part, os.path.getmtime(os.path.join(d, stamp)))  # noqa: E731
+            if preset and (preset not in pool or rank(folder, part) > rank(*pool[preset])):
+                pool[preset] = (folder, part)
+    return {k: v[0] for k, v in {**unfinished, **found}.items()}
 
 
 def _summary_of(folder: str) -> dict:
@@ -120,6 +122,18 @@ def _same_training(preset: str, runs: dict[str, str], configs: dict) -> Optional
         if config_difference(configs[folder], cfg, ignore=SAME_TRAINING_IGNORES) is None:
             found.append((not os.path.exists(os.path.join(folder, "summary.json")), other, folder))
     return min(found)[1:] if found else None
+
+
+def _seeds_of(folder: str, configs: dict) -> tuple:
+    """(seeds, first_seed) of a run folder's config.json ((None, 0) without one: a structural sweep)."""
+    path = os.path.join(folder, "config.json")
+    if folder not in configs:
+        if not os.path.exists(path):
+            return None, 0
+        with open(path) as f:
+            configs[folder] = json.load(f)
+    return configs[folder].get("seeds"), configs[folder].get("first_seed") or 0
+
 
 
 def _cell(s: dict) -> str:
@@ -270,6 +284,10 @@ def build(table: str, roots, protocol: str = "fast") -> tuple[str, str, list[dic
             if shared:
                 cell += f" (the {shared} run: the same training)"
                 rec[f"{head}_run"] = shared
+            seeds, first = _seeds_of(folder, configs)
+            if first:  # a part of a larger run (--first-seed), not yet merged with the others
+                cell += f" (seeds {first}-{first + seeds - 1} only: a part, nfsac merge)"
+                rec[f"{head}_seeds"] = f"{first}-{first + seeds - 1}"
             cells.append(cell)
             if "settings" in s:  # a sweep: one mean +- std per setting
                 from nfsac_jax.sweep import label

@@ -75,6 +75,21 @@ def test_a_cell_takes_the_run_of_another_preset_that_is_the_same_training(tmp_pa
     assert "| ablation_hopper | - | 3100 +- 100 |" in md
 
 
+def test_a_part_of_a_larger_run_is_marked_and_loses_to_a_whole_run(tmp_path):
+    root = str(tmp_path)
+    part = {"preset": "hopper-sacnf-gpu", "env": "hopper", "seeds": 2, "first_seed": 2}
+    fake_run(os.path.join(root, "p23"), "hopper-sacnf-gpu", [3300.0, 3500.0], 3_871, config=part)
+    md, _, records = build("mujoco", [root], "gpu")
+    assert "| hopper | - | 3400 +- 100 (seeds 2-3 only: a part, nfsac merge) |" in md
+    assert [r for r in records if r["task"] == "hopper"][0]["SAC-NF_seeds"] == "2-3"
+    # the merged run (first_seed 0), older or not, is the cell
+    whole = dict(part, seeds=4, first_seed=0)
+    fake_run(os.path.join(root, "merged"), "hopper-sacnf-gpu", [3000.0, 3200.0, 3300.0, 3500.0], 3_871, config=whole)
+    os.utime(os.path.join(root, "merged", "hopper-sacnf-gpu", "summary.json"), (0, 0))
+    md, _, _ = build("mujoco", [root], "gpu")
+    assert "| hopper | - | 3250 +- 180 |" in md
+
+
 def test_table_command_and_curves_figure(tmp_path, capsys):
     root = str(tmp_path)
     a = fake_run(root, "hopper-sac-fast", [3000.0, 3200.0], 70_406)
