@@ -1,7 +1,8 @@
 """Runs of other seeds of one training (--first-seed) merged into one run folder (nfsac_jax/merge.py):
-the merge of seeds 0-1 and 2-3 is the 4-seed run (rows, policy, config, summary, to float rounding:
-2 agents vmapped round a few reductions otherwise than 4), and bad parts are refused with one line
-naming the field, writing nothing."""
+the merge of seed 0 and seeds 1-3 is the 4-seed run (rows, policy, config, summary, to float rounding:
+1 or 3 agents vmapped may round a few reductions otherwise than 4), so seed i does not depend on how
+many seeds run with it, nor on where it starts; bad parts are refused with one line naming the field,
+writing nothing."""
 import json
 import os
 
@@ -28,8 +29,8 @@ def tiny(out, **kw):
 def runs(tmp_path_factory):
     root = tmp_path_factory.mktemp("merge")
     run(tiny(root / "whole", seeds=4), progress=False)
-    run(tiny(root / "low", seeds=2), progress=False)
-    run(tiny(root / "high", seeds=2, first_seed=2), progress=False)  # the same program as "low"'s
+    run(tiny(root / "low", seeds=1), progress=False)
+    run(tiny(root / "high", seeds=3, first_seed=1), progress=False)
     return root
 
 
@@ -47,7 +48,7 @@ def test_merged_parts_are_the_run_of_all_seeds(runs, tmp_path, capsys):
     assert len(merged) == len(whole) and [r["seed"] for r in merged] == [r["seed"] for r in whole]
     assert all(rows_close(a, b) for a, b in zip(merged, whole)), [
         (a, b) for a, b in zip(merged, whole) if not rows_close(a, b)][:1]
-    # the part of seeds 2-3 trained seeds 2-3, not a copy of seeds 0-1
+    # the part of seeds 1-3 trained seeds 1-3, not copies of seed 0
     assert metrics_rows(runs / "high")[0]["q_loss"] != metrics_rows(runs / "low")[0]["q_loss"]
     cfg_whole, cfg_merged = _json(runs / "whole" / "config.json"), _json(out / "config.json")
     assert dict(cfg_merged, out=None) == dict(cfg_whole, out=None)
@@ -55,7 +56,7 @@ def test_merged_parts_are_the_run_of_all_seeds(runs, tmp_path, capsys):
     np.testing.assert_allclose(s_merged["per_seed_max_eval_return"], s_whole["per_seed_max_eval_return"], rtol=1e-5)
     assert s_merged["policy_params"] == s_whole["policy_params"]
     assert s_merged["goals_reached_per_seed"] == s_whole["goals_reached_per_seed"]  # the toy measures, seed by seed
-    assert [p["first_seed"] for p in s_merged["merged_from"]] == [0, 2]
+    assert [p["first_seed"] for p in s_merged["merged_from"]] == [0, 1]
     # the merged policy loads as a 4-seed run's and holds each part's seeds in place
     program, params = load_all(out)
     _, want = load_all(runs / "whole")
@@ -65,7 +66,7 @@ def test_merged_parts_are_the_run_of_all_seeds(runs, tmp_path, capsys):
     with open(runs / "high" / "policy.msgpack", "rb") as f:
         high = serialization.msgpack_restore(f.read())
     for a, b in zip(jax_leaves(high), jax_leaves(params)):
-        np.testing.assert_array_equal(a, b[2:])
+        np.testing.assert_array_equal(a, b[1:])
 
 
 def jax_leaves(tree):
@@ -77,12 +78,15 @@ def jax_leaves(tree):
 def test_bad_parts_are_refused_and_nothing_is_written(runs, tmp_path, capsys):
     out = tmp_path / "merged"
     low, high = str(runs / "low"), str(runs / "high")
-    assert_refused(main, ["merge", "--out", str(out), low, low], capsys, "parts: the parts' seeds", out=out)
-    assert_refused(main, ["merge", "--out", str(out), high], capsys, "missing: [0, 1]", out=out)
+    assert_refused(main, ["merge", "--out", str(out), low, low], capsys, "repeated: [0], missing: []", out=out)
+    assert_refused(main, ["merge", "--out", str(out), high], capsys, "missing: [0]", out=out)
     assert_refused(main, ["merge", "--out", str(out), low, str(tmp_path)], capsys,
                    "is not a finished run folder (no config.json)", out=out)
-    other = tmp_path / "other"
-    run(tiny(other, seeds=2, first_seed=2, alpha=0.3), progress=False)
+    other = tmp_path / "other"  # the part of seeds 1-3, as if trained at another alpha
+    other.mkdir()
+    for name in ("metrics.csv", "summary.json", "policy.msgpack"):
+        (other / name).write_bytes((runs / "high" / name).read_bytes())
+    (other / "config.json").write_text(json.dumps(dict(_json(runs / "high" / "config.json"), alpha=0.3)))
     assert_refused(main, ["merge", "--out", str(out), low, str(other)], capsys,
                    f"parts: another training in each part (alpha: {low!r} has 0.5, {str(other)!r} has 0.3)", out=out)
     unfinished = tmp_path / "unfinished"
