@@ -40,6 +40,13 @@ def _part(folder: str):
         if not os.path.isfile(os.path.join(folder, name)):
             raise ConfigError("parts", f"{os.fspath(folder)!r} is not a finished run folder (no {name})")
     try:
+        with open(os.path.join(folder, "config.json")) as f:
+            trainer = json.load(f).get("trainer")
+    except (ValueError, AttributeError):  # not JSON, not an object: run_config names it
+        trainer = None
+    if trainer == "brax":
+        raise ConfigError("parts", f"{os.fspath(folder)!r} is a Brax SAC run: merge those with nfsac brax-sac --merge")
+    try:
         cfg = run_config(folder)
     except ValueError as err:
         raise ConfigError("parts", str(err)) from None

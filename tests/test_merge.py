@@ -94,6 +94,8 @@ def test_bad_parts_are_refused_and_nothing_is_written(runs, tmp_path, capsys):
     for name in ("config.json", "metrics.csv", "policy.msgpack"):
         (unfinished / name).write_bytes((runs / "high" / name).read_bytes())
     assert_refused(main, ["merge", "--out", str(out), low, str(unfinished)], capsys, "(no summary.json)", out=out)
+    (other / "config.json").write_text(json.dumps({"trainer": "brax", "env": "hopper"}))
+    assert_refused(main, ["merge", "--out", str(out), low, str(other)], capsys, "nfsac brax-sac --merge", out=out)
     out.mkdir()
     (out / "keep.txt").write_text("mine")
     assert_refused(main, ["merge", "--out", str(out), low, high], capsys, "out: ")
