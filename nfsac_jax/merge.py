@@ -52,8 +52,13 @@ def _part(folder: str):
         raise ConfigError("parts", str(err)) from None
     if cfg.sweep:
         raise ConfigError("parts", f"{os.fspath(folder)!r} is a sweep run; only plain runs merge")
-    with open(os.path.join(folder, "summary.json")) as f:
-        summary = json.load(f)
+    try:
+        with open(os.path.join(folder, "summary.json")) as f:
+            summary = json.load(f)
+    except ValueError:
+        summary = None
+    if not isinstance(summary, dict):
+        raise ConfigError("parts", f"{os.fspath(folder)!r} has a summary.json that is not a JSON object")
     return cfg, summary
 
 

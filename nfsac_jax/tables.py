@@ -113,27 +113,23 @@ def _same_training(preset: str, runs: dict[str, str], configs: dict) -> Optional
         return None
     found = []
     for other, folder in sorted(runs.items()):
-        path = os.path.join(folder, "config.json")
-        if other == preset or not os.path.exists(path):  # (a structural sweep's folder has none)
+        config = _config_of(folder, configs)
+        if other == preset or config is None:  # (a structural sweep's folder has none)
             continue
-        if folder not in configs:
-            with open(path) as f:
-                configs[folder] = json.load(f)
-        if config_difference(configs[folder], cfg, ignore=SAME_TRAINING_IGNORES) is None:
+        if config_difference(config, cfg, ignore=SAME_TRAINING_IGNORES) is None:
             found.append((not os.path.exists(os.path.join(folder, "summary.json")), other, folder))
     return min(found)[1:] if found else None
 
 
-def _seeds_of(folder: str, configs: dict) -> tuple:
-    """(seeds, first_seed) of a run folder's config.json ((None, 0) without one: a structural sweep)."""
-    path = os.path.join(folder, "config.json")
+def _config_of(folder: str, configs: dict) -> Optional[dict]:
+    """A run folder's config.json (None without one: a structural sweep), cached in `configs`."""
     if folder not in configs:
+        path = os.path.join(folder, "config.json")
         if not os.path.exists(path):
-            return None, 0
+            return None
         with open(path) as f:
             configs[folder] = json.load(f)
-    return configs[folder].get("seeds"), configs[folder].get("first_seed") or 0
-
+    return configs[folder]
 
 
 def _cell(s: dict) -> str:
@@ -284,8 +280,10 @@ def build(table: str, roots, protocol: str = "fast") -> tuple[str, str, list[dic
             if shared:
                 cell += f" (the {shared} run: the same training)"
                 rec[f"{head}_run"] = shared
-            seeds, first = _seeds_of(folder, configs)
+            config = _config_of(folder, configs) or {}
+            first = config.get("first_seed") or 0
             if first:  # a part of a larger run (--first-seed), not yet merged with the others
+                seeds = config["seeds"]
                 cell += f" (seeds {first}-{first + seeds - 1} only: a part, nfsac merge)"
                 rec[f"{head}_seeds"] = f"{first}-{first + seeds - 1}"
             cells.append(cell)

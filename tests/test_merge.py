@@ -94,6 +94,8 @@ def test_bad_parts_are_refused_and_nothing_is_written(runs, tmp_path, capsys):
     for name in ("config.json", "metrics.csv", "policy.msgpack"):
         (unfinished / name).write_bytes((runs / "high" / name).read_bytes())
     assert_refused(main, ["merge", "--out", str(out), low, str(unfinished)], capsys, "(no summary.json)", out=out)
+    (unfinished / "summary.json").write_text("{cut short")
+    assert_refused(main, ["merge", "--out", str(out), low, str(unfinished)], capsys, "not a JSON object", out=out)
     (other / "config.json").write_text(json.dumps(dict(_json(runs / "high" / "config.json"),
                                                        sweep={"alpha": [0.1, 0.2]})))
     assert_refused(main, ["merge", "--out", str(out), low, str(other)], capsys, "is a sweep run", out=out)
