@@ -10,8 +10,8 @@ of a run is keyed by first_seed + i: trainer.seed_keys), e.g. in three device se
 - metrics.csv: every part's rows, seed renumbered first_seed + seed, in the 5-seed run's order (a
   run writes each segment's rows seed by seed: row k of every seed, then row k + 1);
 - policy.msgpack: the parts' policies stacked along the seed axis;
-- summary.json: recomputed from the rows (the runner's summarize; a toy task's per-seed measures
-  from the merged policy), wall_s the parts' sum, and "merged_from" naming the parts.
+- summary.json: recomputed from the rows (tables.summary_from_metrics: the runner's summarize; a toy
+  task's per-seed measures from the merged policy), wall_s the parts' sum, and "merged_from" naming the parts.
 
 The merged folder has no checkpoint: it is not resumed (resume a part, then merge again). Bad input
 (a part not finished, other settings, seeds repeated or missing, an `out` that is not empty) raises
@@ -40,15 +40,16 @@ def _part(folder: str):
         if not os.path.isfile(os.path.join(folder, name)):
             raise ConfigError("parts", f"{os.fspath(folder)!r} is not a finished run folder (no {name})")
     try:
-        with open(os.path.join(folder, "config.json")) as f:
-            trainer = json.load(f).get("trainer")
-    except (ValueError, AttributeError):  # not JSON, not an object: run_config names it
-        trainer = None
-    if trainer == "brax":
-        raise ConfigError("parts", f"{os.fspath(folder)!r} is a Brax SAC run: merge those with nfsac brax-sac --merge")
-    try:
         cfg = run_config(folder)
     except ValueError as err:
+        with open(os.path.join(folder, "config.json")) as f:
+            try:
+                brax = json.load(f).get("trainer") == "brax"
+            except (ValueError, AttributeError):  # not JSON, not an object: run_config's message says so
+                brax = False
+        if brax:
+            raise ConfigError("parts", f"{os.fspath(folder)!r} is a Brax SAC run: merge those with "
+                              "nfsac brax-sac --merge") from None
         raise ConfigError("parts", str(err)) from None
     if cfg.sweep:
         raise ConfigError("parts", f"{os.fspath(folder)!r} is a sweep run; only plain runs merge")
@@ -90,7 +91,8 @@ def merge(out: str, parts) -> dict:
     from flax import serialization
 
     from nfsac_jax import toy_metrics
-    from nfsac_jax.runner import atomic_write, csv_text, load_all, summarize
+    from nfsac_jax.runner import atomic_write, csv_text, load_all
+    from nfsac_jax.tables import summary_from_metrics
 
     ordered = plan(parts)
     if not isinstance(out, (str, os.PathLike)) or not os.fspath(out):
@@ -123,18 +125,15 @@ def merge(out: str, parts) -> dict:
     policy = jax.tree_util.tree_map(lambda *xs: np.concatenate(xs, axis=0), *policies)
 
     cfg = ordered[0][1]
-    merged_cfg = dict(cfg.to_dict(), seeds=n, first_seed=0, out=os.fspath(out))
-    typed = [dict(r, seed=int(r["seed"]), env_steps=int(r["env_steps"]),
-                  eval_return=float(r["eval_return"]) if r["eval_return"] != "" else "") for r in rows]
-    summary = summarize(typed, n, wall_s=float(sum(s.get("wall_s", 0.0) for _, _, s in ordered)))
+    os.makedirs(out, exist_ok=True)
+    atomic_write(os.path.join(out, "config.json"),
+                 json.dumps(dict(cfg.to_dict(), seeds=n, first_seed=0, out=os.fspath(out)), indent=2))
+    atomic_write(os.path.join(out, "metrics.csv"), csv_text(rows))
+    atomic_write(os.path.join(out, "policy.msgpack"), serialization.msgpack_serialize(policy))
+    # what the run writes as summary.json, from the rows just written (tables.summary_from_metrics)
+    summary, _ = summary_from_metrics(out, wall_s=float(sum(s.get("wall_s", 0.0) for _, _, s in ordered)))
     summary["policy_params"] = ordered[0][2].get("policy_params")
     summary["merged_from"] = [{"folder": f, "first_seed": c.first_seed, "seeds": c.seeds} for f, c, _ in ordered]
-
-    os.makedirs(out, exist_ok=True)
-    atomic_write(os.path.join(out, "config.json"), json.dumps(merged_cfg, indent=2))
-    atomic_write(os.path.join(out, "metrics.csv"), csv_text(rows))
-    with open(os.path.join(out, "policy.msgpack"), "wb") as f:
-        f.write(serialization.msgpack_serialize(policy))
     if cfg.env in toy_metrics.TASKS:  # per-seed measures of the sampled policy, as the runner adds them
         program, params = load_all(out)
         summary.update(toy_metrics.summary_fields(program, params, cfg.env))

@@ -48,9 +48,9 @@ def find_runs(roots) -> dict[str, str]:
                     config = json.load(f)
                 preset, part = config.get("preset"), bool(config.get("first_seed"))
             pool = found if stamp == "summary.json" else unfinished
-            rank = lambda d, part: (not part, os.path.getmtime(os.path.join(d, stamp)))  # noqa: E731
-            if preset and (preset not in pool or rank(folder, part) > rank(*pool[preset])):
-                pool[preset] = (folder, part)
+            rank = (not part, os.path.getmtime(os.path.join(folder, stamp)))  # whole runs first, then newest
+            if preset and (preset not in pool or rank > pool[preset][1]):
+                pool[preset] = (folder, rank)
     return {k: v[0] for k, v in {**unfinished, **found}.items()}
 
 

@@ -223,9 +223,11 @@ def summary_fields(program, params, task_name: str, episodes: int = EPISODES, ke
     seeds k.. reports what those seeds report in a larger run."""
     if task_name not in TASKS:
         return {} if seeds is None else []
-    ids = first_seed + np.arange(_n_seeds(params))
-    parts = ([seed_report(program, params, task_name, episodes, key, modes=False, seed_ids=ids)] if seeds is None
-             else sweep_reports(program, params, task_name, seeds, episodes, key, modes=False, first_seed=first_seed))
+    if seeds is None:
+        ids = first_seed + np.arange(_n_seeds(params))
+        parts = [seed_report(program, params, task_name, episodes, key, modes=False, seed_ids=ids)]
+    else:
+        parts = sweep_reports(program, params, task_name, seeds, episodes, key, modes=False, first_seed=first_seed)
     if task_name == "four_goals":
         for out in parts:
             out["goals_reached_mean"] = float(np.mean(out["goals_reached_per_seed"]))

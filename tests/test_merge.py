@@ -6,6 +6,7 @@ writing nothing."""
 import json
 import os
 
+import jax
 import numpy as np
 import pytest
 from flax import serialization
@@ -70,8 +71,6 @@ def test_merged_parts_are_the_run_of_all_seeds(runs, tmp_path, capsys):
 
 
 def jax_leaves(tree):
-    import jax
-
     return [np.asarray(x) for x in jax.tree_util.tree_leaves(tree)]
 
 

@@ -33,8 +33,12 @@ def test_pure_train_vmaps_over_seeds_and_repeats():
     assert np.all(m1["nonfinite"] == -1)
 
 
-# Seed i does not depend on the number of seeds: tests/test_merge.py (a 1-seed and a 3-seed run
-# are the 4-seed run's seeds, every metric) and tests/test_sweep.py (2 agents against 4, bit for bit).
+def test_seed_i_does_not_depend_on_number_of_seeds():
+    # the pure train function; the runner's runs: tests/test_merge.py (seeds 0 and 1-3 are the 4-seed run's)
+    cfg2, cfg1 = tiny(), tiny(seeds=1)
+    _, m2 = jax.jit(jax.vmap(make_train(cfg2)))(seed_keys(cfg2))
+    _, m1 = jax.jit(jax.vmap(make_train(cfg1)))(seed_keys(cfg1))
+    np.testing.assert_allclose(m1["eval_return"][0], m2["eval_return"][0], rtol=1e-5, atol=1e-5)
 
 
 def test_replay_stores_true_next_obs_and_terminal_flags():
