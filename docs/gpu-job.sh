@@ -44,7 +44,12 @@
 #                 /tmp/runs/mujoco/halfcheetah-sacnf-gpu
 #                 train --quiet --preset halfcheetah-sac-gpu --out /tmp/runs/mujoco/halfcheetah-sac-gpu"
 #                 Measured 2026-12-22 (one H100, that pair): 704 s and 736 s, covered by `seq 560` and
-#                 two `monitor` calls (560, 585 s; the second ended with the queue at 421 s).
+#                 two `monitor` calls (560, 585 s; the second ended with the queue at 421 s). The ant
+#                 pair (ant-sacnf-gpu, ant-sac-gpu; one H100, 2026-12-22): 552 and 501 s from process
+#                 start to end, covered by `seq 560` and one `monitor 585`. Brax's SAC, one seed
+#                 (brax-sac --quiet --task ant --seeds 1 --first-seed 0 --out .../ant-brax_sac-gpu-s0):
+#                 499 s alone on the card, one `seq 588` call; the three seeds of a task as three PAR
+#                 lines have not been timed against one after another.
 #                 A 5-seed cell too long for one session (humanoid_rllab, 3M steps) runs as parts, one
 #                 per session, e.g. SEQ="train --quiet --preset humanoid_rllab-sacnf-gpu --seeds 2
 #                 --first-seed 0 --out /tmp/runs/parts/humanoid_rllab-sacnf-gpu-s01" (then -s23 with

@@ -5,8 +5,10 @@
 
 For each `{preset}.csv` (a run's metrics.csv), or `{preset}.partial-{N}k.csv` (the metrics.csv of a run
 stopped at N thousand steps), this writes OUT/{preset}/ with
-- config.json: the preset resolved as `nfsac train --preset {preset}` would (the archived runs used
-  their presets unchanged), a run config as a run writes it (`nfsac_jax.load` reads it);
+- config.json: the run's own `{preset}.config.json` if it was archived beside the CSV (then the
+  name need not be a preset: a Brax SAC part such as `ant-brax_sac-gpu-s0` rebuilds too), else the
+  preset resolved as `nfsac train --preset {preset}` would (the archived runs used their presets
+  unchanged); a run config as a run writes it (`nfsac_jax.load` reads it);
 - metrics.csv: the archived file;
 - policy.msgpack: `{preset}.policy.msgpack` beside the CSV if it was archived (then `nfsac analyse`
   and `nfsac_jax.load` work on the folder);
@@ -40,22 +42,42 @@ def _preset_of(out: str, csv_path: str) -> tuple[str, str, bool]:
     folder = os.path.join(out, preset)
     if os.path.exists(folder):
         raise FileExistsError(f"out: {folder} exists; give an OUT folder without it")
-    resolve(preset)
+    if _archived_config(csv_path, preset) is None:
+        resolve(preset)
     return preset, folder, bool(partial)
+
+
+def _archived_config(csv_path: str, preset: str) -> dict | None:
+    """The run's own config.json archived beside its CSV as {preset}.config.json, or None; ValueError
+    if that file is not a JSON object."""
+    path = os.path.join(os.path.dirname(csv_path), preset + ".config.json")
+    if not os.path.exists(path):
+        return None
+    try:
+        with open(path) as f:
+            cfg = json.load(f)
+    except ValueError:
+        cfg = None
+    if not isinstance(cfg, dict):
+        raise ValueError(f"ARCHIVED: {path!r} is not a run's config.json (a JSON object)")
+    return cfg
 
 
 def rebuild(out: str, csv_path: str, wall_s: float = math.nan) -> str:
     from envs import make as make_env
     from nfsac_jax.analysis import policy_param_count
-    from nfsac_jax.config import resolve
+    from nfsac_jax.config import Config, resolve
     from nfsac_jax.tables import summary_from_metrics
 
     preset, folder, partial = _preset_of(out, csv_path)
-    cfg = resolve(preset)
+    archived = _archived_config(csv_path, preset)
+    cfg = resolve(preset) if archived is None else None
+    if archived is not None and archived.get("trainer") != "brax":
+        cfg = Config.from_dict(archived)  # ours: its policy's parameter count is needed below
     os.makedirs(folder)
     shutil.copyfile(csv_path, os.path.join(folder, "metrics.csv"))
     with open(os.path.join(folder, "config.json"), "w") as f:
-        json.dump(cfg.to_dict(), f, indent=2)
+        json.dump(cfg.to_dict() if archived is None else archived, f, indent=2)
     stem = os.path.join(os.path.dirname(csv_path), preset)
     if partial:
         return folder  # no summary: the table reads the unfinished run's metrics.csv
@@ -64,8 +86,10 @@ def rebuild(out: str, csv_path: str, wall_s: float = math.nan) -> str:
     if os.path.exists(stem + ".summary.json"):
         shutil.copyfile(stem + ".summary.json", os.path.join(folder, "summary.json"))
     else:
-        env = make_env(cfg.env)
-        params = policy_param_count(cfg, env.observation_size, env.action_size)
+        params = None  # Brax's SAC: its networks are not ours to count
+        if cfg is not None:
+            env = make_env(cfg.env)
+            params = policy_param_count(cfg, env.observation_size, env.action_size)
         summary, _ = summary_from_metrics(folder, wall_s)
         with open(os.path.join(folder, "summary.json"), "w") as f:
             json.dump(dict(summary, policy_params=params), f, indent=2)

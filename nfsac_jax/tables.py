@@ -133,12 +133,15 @@ def _config_of(folder: str, configs: dict) -> Optional[dict]:
 
 
 def _cell(s: dict) -> str:
-    """mean +- std of the best returns; a sweep's cell lists every setting's (never one mean)."""
+    """mean +- std of the best returns; a sweep's cell lists every setting's (never one mean); a run of
+    one seed has no spread, so its cell says so instead of "+- 0"."""
     if "settings" in s:
         from nfsac_jax.sweep import label
 
         return "<br>".join(f"{label(p['hparams'])}: {p['max_eval_return_mean']:.0f} +- {p['max_eval_return_std']:.0f}"
                            for p in s["settings"])
+    if len(s.get("per_seed_max_eval_return") or ()) == 1:
+        return f"{s['max_eval_return_mean']:.0f} (1 seed)"
     return f"{s['max_eval_return_mean']:.0f} +- {s['max_eval_return_std']:.0f}"
 
 

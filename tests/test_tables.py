@@ -42,6 +42,16 @@ def test_mujoco_table_cells_and_param_ratio(tmp_path):
     assert "| hopper | - | - | - | - | - |" in md_paper
 
 
+def test_a_one_seed_cell_says_so_instead_of_a_zero_spread(tmp_path):
+    root = str(tmp_path)
+    fake_run(root, "ant-sac-gpu", [1000.0, 1200.0], 77_072)
+    fake_run(root, "ant-brax_sac-gpu", [943.3], None,
+             config={"preset": "ant-brax_sac-gpu", "env": "ant", "trainer": "brax", "algo": "sac", "seeds": 1})
+    md, _, records = build("mujoco", [root], "gpu")
+    assert "| ant | 1100 +- 100 | - | - | 943 (1 seed) | - |" in md
+    assert [r for r in records if r["task"] == "ant"][0]["Brax SAC_std"] == 0.0  # the CSV keeps the figure
+
+
 def test_a_cell_takes_the_run_of_another_preset_that_is_the_same_training(tmp_path):
     from nfsac_jax.config import resolve
 
@@ -230,6 +240,23 @@ def test_rebuild_runs_from_archived_csv_feeds_the_table(tmp_path):
     odd.write_text(csv_path.read_text())
     assert rebuild_runs.main([str(tmp_path / "out4"), str(odd)]) == 2
     assert not (tmp_path / "out4").exists()
+    # a run archived with its own config.json (a Brax SAC part: not one of our presets) rebuilds from
+    # that file, as the run wrote it; a config.json that is not a JSON object is refused before writing
+    brax_cfg = {"preset": "ant-brax_sac-gpu", "trainer": "brax", "algo": "sac", "env": "ant", "seeds": 1,
+                "first_seed": 0, "protocol": "gpu", "differences": ["target entropy"]}
+    part = archive / "ant-brax_sac-gpu-s0.csv"
+    part.write_text("seed,env_steps,eval_return,eval_env_steps\n0,10176,500.0,10176\n0,20352,943.5,20352\n")
+    (archive / "ant-brax_sac-gpu-s0.config.json").write_text(json.dumps(brax_cfg))
+    assert rebuild_runs.main([str(tmp_path / "out5"), str(part)]) == 0
+    folder = tmp_path / "out5" / "ant-brax_sac-gpu-s0"
+    assert json.load(open(folder / "config.json")) == brax_cfg
+    summary = json.load(open(folder / "summary.json"))
+    assert summary["per_seed_max_eval_return"] == [943.5] and summary["policy_params"] is None
+    md, _, _ = build("mujoco", [str(tmp_path / "out5")], "gpu")
+    assert "| ant | - | - | - | 944 (1 seed) | - |" in md
+    (archive / "ant-brax_sac-gpu-s0.config.json").write_text("[1, 2]")
+    assert rebuild_runs.main([str(tmp_path / "out6"), str(part)]) == 2
+    assert not (tmp_path / "out6").exists()
 
 
 def test_sweep_run_is_tabled_and_drawn_per_setting(tmp_path):
