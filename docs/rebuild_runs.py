@@ -31,8 +31,8 @@ import sys
 
 def _preset_of(out: str, csv_path: str) -> tuple[str, str, bool]:
     """(preset, folder to write, whether the CSV is a partial run's); FileExistsError if the folder
-    exists, ConfigError (a ValueError) if the preset is unknown."""
-    from nfsac_jax.config import resolve
+    exists, ConfigError (a ValueError) if the preset is unknown or its archived config unreadable."""
+    from nfsac_jax.config import Config, resolve
 
     preset = os.path.basename(csv_path)[: -len(".csv")]
     preset, partial, steps = preset.partition(".partial-")
@@ -42,8 +42,11 @@ def _preset_of(out: str, csv_path: str) -> tuple[str, str, bool]:
     folder = os.path.join(out, preset)
     if os.path.exists(folder):
         raise FileExistsError(f"out: {folder} exists; give an OUT folder without it")
-    if _archived_config(csv_path, preset) is None:
+    archived = _archived_config(csv_path, preset)
+    if archived is None:
         resolve(preset)
+    elif archived.get("trainer") != "brax":
+        Config.from_dict(archived)  # ours: a config this version reads (ConfigError names the field)
     return preset, folder, bool(partial)
 
 

@@ -188,7 +188,7 @@ def test_curves_draw_runs_still_training(tmp_path, capsys):
     assert "metrics.csv" in capsys.readouterr().err
 
 
-def test_rebuild_runs_from_archived_csv_feeds_the_table(tmp_path):
+def test_rebuild_runs_from_archived_csv_feeds_the_table(tmp_path, capsys):
     # docs/rebuild_runs.py turns an archived {preset}.csv (no summary.json beside it) back into a run
     # folder; its summary is runner.summarize over the rows, so the cell is the rows' best per seed
     import importlib.util
@@ -256,6 +256,13 @@ def test_rebuild_runs_from_archived_csv_feeds_the_table(tmp_path):
     assert "| ant | - | - | - | 944 (1 seed) | - |" in md
     (archive / "ant-brax_sac-gpu-s0.config.json").write_text("[1, 2]")
     assert rebuild_runs.main([str(tmp_path / "out6"), str(part)]) == 2
+    # an archived config of ours that this version cannot read (a field it does not know) is refused
+    # with the field named, before the first file's folder is written
+    (archive / "ant-brax_sac-gpu-s0.config.json").write_text(json.dumps(brax_cfg))
+    (archive / "hopper-sac-fast.config.json").write_text(json.dumps({"preset": "hopper-sac-fast", "warp": 9}))
+    capsys.readouterr()
+    assert rebuild_runs.main([str(tmp_path / "out6"), str(part), str(csv_path)]) == 2
+    assert "warp" in capsys.readouterr().err
     assert not (tmp_path / "out6").exists()
 
 
