@@ -2,7 +2,8 @@
 uses it: `envs.make("ant")`) against gymnasium's Ant (MuJoCo's C solver), the measurement quoted in
 docs/RESULTS.md ("Ant").
 
-    python docs/ant_termination.py [EPISODES] [GYM_ID]     (defaults: 16, Ant-v4)
+    python docs/ant_termination.py [EPISODES] [GYM_ID] [ITERATIONS,LS_ITERATIONS]
+        (defaults: 16, Ant-v4, and the MJX solver settings of Brax's ant: 1,4)
 
 For each action amplitude A (actions uniform in [-A, A] on every joint) it prints how many episodes
 ended before the 1,000-step limit, whether the torso left the healthy range (0.2-1.0 m) above or
@@ -19,13 +20,18 @@ AMPLITUDES = (0.3, 0.6, 1.0)
 STEPS = 1000
 
 
-def mjx(episodes: int):
+def mjx(episodes: int, solver=None):
     import jax
     import jax.numpy as jnp
 
     import envs
 
     env = envs.make("ant")
+    if solver is not None:  # the Brax env under our wrappers holds the MJX model (`sys`)
+        task = env
+        while type(task).__name__ != "BraxTask":
+            task = task.env
+        task.env.sys = task.env.sys.tree_replace({"opt.iterations": solver[0], "opt.ls_iterations": solver[1]})
 
     def episode(amp, key):
         k_reset, k_act = jax.random.split(key)
@@ -80,7 +86,9 @@ def report(label, rows):
 def main(argv) -> int:
     episodes = int(argv[0]) if argv else 16
     name = argv[1] if len(argv) > 1 else "Ant-v4"
-    report("MJX ant", mjx(episodes))
+    solver = tuple(int(v) for v in argv[2].split(",")) if len(argv) > 2 else None
+    report("MJX ant" + (f" (solver iterations {solver[0]}, line search {solver[1]})" if solver else ""),
+           mjx(episodes, solver))
     report(f"gymnasium {name}", gym(episodes, name))
     return 0
 
