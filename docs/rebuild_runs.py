@@ -32,8 +32,6 @@ import sys
 def _preset_of(out: str, csv_path: str) -> tuple[str, str, bool]:
     """(preset, folder to write, whether the CSV is a partial run's); FileExistsError if the folder
     exists, ConfigError (a ValueError) if the preset is unknown or its archived config unreadable."""
-    from nfsac_jax.config import Config, resolve
-
     preset = os.path.basename(csv_path)[: -len(".csv")]
     preset, partial, steps = preset.partition(".partial-")
     if partial and not (steps.endswith("k") and steps[:-1].isdigit()):
@@ -42,45 +40,42 @@ def _preset_of(out: str, csv_path: str) -> tuple[str, str, bool]:
     folder = os.path.join(out, preset)
     if os.path.exists(folder):
         raise FileExistsError(f"out: {folder} exists; give an OUT folder without it")
-    archived = _archived_config(csv_path, preset)
-    if archived is None:
-        resolve(preset)
-    elif archived.get("trainer") != "brax":
-        Config.from_dict(archived)  # ours: a config this version reads (ConfigError names the field)
+    _run_config(csv_path, preset)
     return preset, folder, bool(partial)
 
 
-def _archived_config(csv_path: str, preset: str) -> dict | None:
-    """The run's own config.json archived beside its CSV as {preset}.config.json, or None; ValueError
-    if that file is not a JSON object."""
+def _run_config(csv_path: str, preset: str):
+    """(the config.json to write, its Config or None for Brax's SAC, whose networks are not ours):
+    the run's own config.json archived beside its CSV as {preset}.config.json if there is one, else
+    the preset resolved. ValueError (ConfigError) if that file is not a config this version reads, or
+    the preset is unknown."""
+    from nfsac_jax.config import Config, resolve
+
     path = os.path.join(os.path.dirname(csv_path), preset + ".config.json")
     if not os.path.exists(path):
-        return None
+        cfg = resolve(preset)
+        return cfg.to_dict(), cfg
     try:
         with open(path) as f:
-            cfg = json.load(f)
+            saved = json.load(f)
     except ValueError:
-        cfg = None
-    if not isinstance(cfg, dict):
+        saved = None
+    if not isinstance(saved, dict):
         raise ValueError(f"ARCHIVED: {path!r} is not a run's config.json (a JSON object)")
-    return cfg
+    return saved, None if saved.get("trainer") == "brax" else Config.from_dict(saved)
 
 
 def rebuild(out: str, csv_path: str, wall_s: float = math.nan) -> str:
     from envs import make as make_env
     from nfsac_jax.analysis import policy_param_count
-    from nfsac_jax.config import Config, resolve
     from nfsac_jax.tables import summary_from_metrics
 
     preset, folder, partial = _preset_of(out, csv_path)
-    archived = _archived_config(csv_path, preset)
-    cfg = resolve(preset) if archived is None else None
-    if archived is not None and archived.get("trainer") != "brax":
-        cfg = Config.from_dict(archived)  # ours: its policy's parameter count is needed below
+    saved, cfg = _run_config(csv_path, preset)
     os.makedirs(folder)
     shutil.copyfile(csv_path, os.path.join(folder, "metrics.csv"))
     with open(os.path.join(folder, "config.json"), "w") as f:
-        json.dump(cfg.to_dict() if archived is None else archived, f, indent=2)
+        json.dump(saved, f, indent=2)
     stem = os.path.join(os.path.dirname(csv_path), preset)
     if partial:
         return folder  # no summary: the table reads the unfinished run's metrics.csv

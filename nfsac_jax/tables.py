@@ -26,11 +26,13 @@ TABLES = {
 }
 
 
-def find_runs(roots) -> dict[str, str]:
+def find_runs(roots, configs: Optional[dict] = None) -> dict[str, str]:
     """preset name -> run folder (the most recently finished one if several). A preset with no
     finished folder (summary.json) maps to its newest unfinished one (metrics.csv only: a run
     stopped or still going), read by `_summary_of`; finished folders always win, and a part of a
-    larger run (config first_seed > 0: README, --first-seed) only where nothing else is there."""
+    larger run (config first_seed > 0: README, --first-seed) only where nothing else is there.
+    `configs` (a dict), if given, receives every run folder's config.json by folder (`_config_of`'s
+    cache), so that the table does not read them again."""
     from nfsac_jax import structural
 
     found, unfinished = {}, {}
@@ -46,6 +48,8 @@ def find_runs(roots) -> dict[str, str]:
                     continue
                 with open(os.path.join(folder, "config.json")) as f:
                     config = json.load(f)
+                if configs is not None:
+                    configs[folder] = config
                 preset, part = config.get("preset"), bool(config.get("first_seed"))
             pool = found if stamp == "summary.json" else unfinished
             rank = (not part, os.path.getmtime(os.path.join(folder, stamp)))  # whole runs first, then newest
@@ -257,12 +261,12 @@ def build(table: str, roots, protocol: str = "fast") -> tuple[str, str, list[dic
 
     if protocol not in PROTOCOLS:
         raise ValueError(f"protocol: got {protocol!r}; allowed: {', '.join(PROTOCOLS)}")
-    runs = find_runs(roots)
+    configs: dict = {}  # run folder -> its config.json, read once (find_runs, _config_of)
+    runs = find_runs(roots, configs)
     _, columns, ratio = TABLES[table]
     records = []
     header = ["task"] + [h for _, h in columns] + (["policy params NF/SAC"] if ratio else [])
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    configs: dict = {}
     for row in _rows_of(table):
         cells, rec, params = [row], {"task": row, "protocol": protocol}, {}
         for agent, head in columns:
