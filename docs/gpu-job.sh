@@ -48,8 +48,12 @@
 #                 pair (ant-sacnf-gpu, ant-sac-gpu; one H100, 2026-12-22): 552 and 501 s from process
 #                 start to end, covered by `seq 560` and one `monitor 585`. Brax's SAC, one seed
 #                 (brax-sac --quiet --task ant --seeds 1 --first-seed 0 --out .../ant-brax_sac-gpu-s0):
-#                 499 s alone on the card, one `seq 588` call; the three seeds of a task as three PAR
-#                 lines have not been timed against one after another.
+#                 499 s alone on the card, one `seq 588` call. Brax SAC seeds as PAR lines on one card
+#                 train no faster together (2026-12-22, one H100): two ant seeds ran at ~1,510 env
+#                 steps/s each, 3,020/s together against 3,108/s for one alone, and four lines (two
+#                 ant, hopper, halfcheetah) starved the two non-ant ones (~100-200 steps/s): give
+#                 Brax seeds one `seq` line each. Brax SAC on hopper is ~3x slower than on ant (~950
+#                 env steps/s alone, ~1,050 s per 1M-step seed: `seq 595` then a `monitor 560`).
 #                 A 5-seed cell too long for one session (humanoid_rllab, 3M steps) runs as parts, one
 #                 per session, e.g. SEQ="train --quiet --preset humanoid_rllab-sacnf-gpu --seeds 2
 #                 --first-seed 0 --out /tmp/runs/parts/humanoid_rllab-sacnf-gpu-s01" (then -s23 with
@@ -64,6 +68,9 @@
 #                 per-leaf layouts were measured side by side on 2026-12-22 (docs/BENCHMARKS.md). (XLA's command buffers on/off
 #                 was measured 2026-12-21, no difference: docs/BENCHMARKS.md.)
 #   monitor SECS  report progress until SECS are nearly used or the queue is done, pack results into $OUT
+#   stop          end the runs whose command lines hold $STOP (e.g. STOP="--task hopper"), then report;
+#                 on a warm machine, before `monitor`. (A plain `pkill -f "task hopper"` in the call's
+#                 command matches that command's own shell and ends the call.)
 #   cmdbuf SECS   1-seed SAC bench rows: fresh vs segment resets (CB0_EXTRA), then the same row under
 #                 XLA's command buffers for while loops (CB_S caps the second process)
 #   bench64 SECS  SAC-NF / SAC at 64 seeds and the 64-seed SAC row at TF32 (~9 min)
@@ -84,8 +91,11 @@ progress() {
   done
   nvidia-smi --query-gpu=utilization.gpu,memory.used --format=csv,noheader
 }
+# the patterns name the trainers' own command lines ("python3 -m nfsac_jax ..."), not the words a
+# run's outer shell may hold (a `pkill -f "...brax-sac..."` in the call's command kept an earlier
+# pattern matching its own shell, and monitor waited out its call after the runs were done)
 queue_running() {
-  pgrep -f "mujoco-core" >/dev/null || pgrep -f "nfsac_jax (train|brax-sac)" >/dev/null ||
+  pgrep -f "make mujoco-cor[e]" >/dev/null || pgrep -f "python3 -m nfsac_jax (train|brax-sac)" >/dev/null ||
     { [ -f $L/seq.pid ] && kill -0 $(cat $L/seq.pid) 2>/dev/null; }
 }
 monitor() {
@@ -149,6 +159,9 @@ case $mode in
     fi
     pack ;;
   monitor) monitor ;;
+  stop)
+    [ -n "$STOP" ] || { echo "job.sh stop: set STOP to words of the runs' command lines, e.g. STOP='--task hopper'" >&2; exit 2; }
+    pgrep -af "python3 -m nfsac_jax .*$STOP" | cut -c1-160; pkill -f "python3 -m nfsac_jax .*$STOP"; sleep 3; progress ;;
   cmdbuf) cmdbuf; pack ;;
   bench64)
     timeout $(( secs - 20 )) python3 -m nfsac_jax bench gpu --env-counts "" --skip-parts --seeds 64 --nf-seeds 64 \
@@ -158,5 +171,5 @@ case $mode in
     timeout $(( secs - 20 )) python3 -m nfsac_jax bench gpu --env-counts "" --parts-seeds 1,64 --seeds 1,64 --nf-seeds "" \
       --rejax-seeds 64 --precision highest --eval-modes overlap --brax-steps 0 --out $R/parts64 > $L/parts64.log 2>&1
     echo "rc $?"; tail -40 $L/parts64.log; pack ;;
-  *) echo "job.sh: unknown mode $mode; allowed: train one par seq host monitor cmdbuf bench64 parts64" >&2; exit 2 ;;
+  *) echo "job.sh: unknown mode $mode; allowed: train one par seq host monitor stop cmdbuf bench64 parts64" >&2; exit 2 ;;
 esac
