@@ -34,6 +34,7 @@ _TASKS = {
     "sparse_humanoid": "envs.mujoco:sparse_humanoid",
     "humanoid_flagrun": "envs.mujoco:humanoid_flagrun",
     "humanoid_flagrun_harder": "envs.mujoco:humanoid_flagrun_harder",
+    "ant_no_termination": "envs.mujoco:ant_no_termination",
 }
 
 TOY_TASKS = ("four_goals", "pitfall")

@@ -38,6 +38,7 @@ SIZES = {  # task: (observation_size, action_size)
     "sparse_humanoid": (244, 17),
     "humanoid_flagrun": (248, 17),
     "humanoid_flagrun_harder": (248, 17),
+    "ant_no_termination": (27, 8),
 }
 
 _FLAG_INFO = {"flag": ((2,), np.float32), "flag_steps": ((), np.int32)}
@@ -261,6 +262,25 @@ def test_humanoid_rllab_observation_reward_termination(harness):
     np.testing.assert_allclose(np.asarray(metrics["lin_vel_reward"][1:, 0]), np.diff(com_x) / dt, atol=2e-3)
 
 
+def test_ant_no_termination_withholds_the_healthy_reward_instead_of_ending(harness):
+    """Where ant's episode ends (torso above the healthy z-range), ant_no_termination's goes on
+    and that step earns no healthy reward; inside the range its steps are ant's steps."""
+    with pytest.raises(ValueError, match="terminate_when_unhealthy"):
+        envs.make("ant_no_termination", terminate_when_unhealthy=True)
+    h = harness("ant_no_termination")
+    lift = h.qpos_edit(q2=[None, 2.5])  # env 1's torso at 2.5 m, above the range's 1.0
+    _, (_, rew, done, metrics, _, qpos) = h(qpos=lift)
+    assert np.asarray(done).max() == 0.0
+    assert np.asarray(metrics["reward_survive"][0]).tolist() == [1.0, 0.0]
+    assert (np.asarray(qpos[:, 1, 2]) > 1.0).all()  # still up there, falling, for all T steps
+    # the same start through ant: env 1 ends at its first step; env 0's steps are the same
+    ant = harness("ant")
+    _, (_, ant_rew, ant_done, _, _, ant_qpos) = ant(qpos=lift)
+    assert np.asarray(ant_done)[0].tolist() == [0.0, 1.0]
+    np.testing.assert_allclose(np.asarray(rew)[:, 0], np.asarray(ant_rew)[:, 0], rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(np.asarray(qpos)[:, 0], np.asarray(ant_qpos)[:, 0], rtol=1e-5, atol=1e-5)
+
+
 def test_flagrun_moves_flag_when_reached(harness):
     h = harness("humanoid_flagrun")
     task = h.task
@@ -326,7 +346,8 @@ def test_flagrun_harder_lies_down_is_pushed_and_times_out_on_ground(harness):
 # joint's height above the healthy range.
 TERMINAL_Z = {"ant": 2.5, "halfcheetah": None, "hopper": 1.0, "humanoid": 2.5, "walker2d": 1.5,
               "humanoid_rllab": 2.5, "sparse_halfcheetah": None, "sparse_humanoid": 2.5,
-              "humanoid_flagrun": 2.5, "humanoid_flagrun_harder": 2.5}
+              "humanoid_flagrun": 2.5, "humanoid_flagrun_harder": 2.5,
+              "ant_no_termination": None}  # its test below: the same start ends ant's episode
 
 
 def test_every_mjx_task_is_covered():

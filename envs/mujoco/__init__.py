@@ -7,6 +7,8 @@ EpisodeWrapper/AutoResetWrapper are never applied (`envs.make` adds ours).
 
 Standard tasks (Brax's own tasks, backend "mjx", keyword options go to Brax's constructor):
     ant, halfcheetah, hopper, humanoid, walker2d
+    ant_no_termination        Brax's ant with terminate_when_unhealthy=False (no early episode end;
+                              not a paper task, a diagnostic: docs/RESULTS.md, "Ant")
 Custom tasks, built by subclassing Brax's MJX environments and reusing their physics pipeline:
     humanoid_rllab            rllab's simple_humanoid reward/termination/observation (`HumanoidRllab`)
     sparse_halfcheetah        reward 1 when |x of the root| >= 15 (`SparseHalfcheetah`)
@@ -30,7 +32,7 @@ what they share.
 from __future__ import annotations
 
 from ._common import EPISODE_LENGTH
-from .brax_tasks import BraxTask, ant, halfcheetah, hopper, humanoid, walker2d
+from .brax_tasks import BraxTask, ant, ant_no_termination, halfcheetah, hopper, humanoid, walker2d
 from .flagrun import HumanoidFlagrun, HumanoidFlagrunHarder, humanoid_flagrun, humanoid_flagrun_harder
 from .rllab import HumanoidRllab, humanoid_rllab
 from .sparse import SparseHalfcheetah, SparseHumanoid, sparse_halfcheetah, sparse_humanoid

@@ -1,4 +1,5 @@
-"""Brax's own MJX tasks (ant, halfcheetah, hopper, humanoid, walker2d) as the project's environments."""
+"""Brax's own MJX tasks (ant, halfcheetah, hopper, humanoid, walker2d) as the project's environments,
+and ant_no_termination (Brax's ant with its own option that ends episodes only at the time limit)."""
 from __future__ import annotations
 
 from typing import Optional
@@ -49,6 +50,17 @@ class BraxTask:
 def ant(**kwargs) -> BraxTask:
     """Brax `ant` (MJX): obs 27, action 8."""
     return BraxTask("ant", **kwargs)
+
+
+def ant_no_termination(**kwargs) -> BraxTask:
+    """Brax `ant` (MJX) whose episodes end only at the time limit: a step outside the healthy z-range
+    earns no healthy reward instead of ending the episode (Brax's and gym's
+    `terminate_when_unhealthy=False`). Not a paper task: the test of whether this ant's early
+    terminations keep the trainers standing (docs/RESULTS.md, "Ant")."""
+    if "terminate_when_unhealthy" in kwargs:
+        raise ValueError("terminate_when_unhealthy: fixed to False by task 'ant_no_termination'; "
+                         "allowed: leave it out (task 'ant' takes it)")
+    return BraxTask("ant", terminate_when_unhealthy=False, **kwargs)
 
 
 def halfcheetah(**kwargs) -> BraxTask:
