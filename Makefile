@@ -56,7 +56,7 @@ test: $(STAMP)
 	@$(BIN)/python -m pytest -q $(XDIST) $(PYTEST_ARGS) tests; rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests" >&2; exit 1; fi; exit $$rc
 
-# Everything but the tests marked slow (learning runs) or mjx (MJX compiles): for use while working.
+# Everything but the tests marked slow (a minute or more each) or mjx (MJX compiles): for use while working.
 # Its compiled programs persist between runs in TEST_CACHE (JAX's cache, keyed by the program, the
 # compile options and the jaxlib version), so a rerun compiles only what changed; `make test` (and
 # CI) always starts from an empty one. TEST_CACHE=off: none; `make clean` empties it.

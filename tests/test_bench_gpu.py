@@ -8,6 +8,7 @@ import pytest
 from nfsac_jax.bench.gpu import _markdown, _ratios, _targets, run
 
 
+@pytest.mark.slow  # ~100 programs (eight trainer rows, the parts at two seed counts): 50-76 s in make test
 def test_bench_gpu_rows_ratios_and_targets(tmp_path):
     out = str(tmp_path / "bench")
     res = run(["--env", "four_goals", "--num-envs", "4", "--iters", "3", "--batch", "32", "--updates", "2",
