@@ -42,5 +42,6 @@ from .sparse import SparseHalfcheetah, SparseHumanoid, sparse_halfcheetah, spars
 TRACE_ONCE = True
 
 __all__ = ["EPISODE_LENGTH", "TRACE_ONCE", "BraxTask", "HumanoidRllab", "SparseHalfcheetah", "SparseHumanoid",
-           "HumanoidFlagrun", "HumanoidFlagrunHarder", "ant", "ant_no_termination", "halfcheetah", "hopper", "humanoid", "walker2d",
-           "humanoid_rllab", "sparse_halfcheetah", "sparse_humanoid", "humanoid_flagrun", "humanoid_flagrun_harder"]
+           "HumanoidFlagrun", "HumanoidFlagrunHarder", "ant", "ant_no_termination", "halfcheetah", "hopper",
+           "humanoid", "walker2d", "humanoid_rllab", "sparse_halfcheetah", "sparse_humanoid", "humanoid_flagrun",
+           "humanoid_flagrun_harder"]
