@@ -20,7 +20,6 @@ import numpy as np
 
 ANT_TASKS = ("ant", "ant_no_termination")
 VX = 13  # the observation: qpos[2:] (z, orientation, 8 joints: 13 values), then qvel (x-velocity first)
-HEALTHY_Z = (0.2, 1.0)  # Brax's ant: its healthy_z_range
 
 
 def gait(run_dir: str, task: str | None = None, episodes: int = 2) -> list[dict]:
@@ -38,6 +37,7 @@ def gait(run_dir: str, task: str | None = None, episodes: int = 2) -> list[dict]
     program, params = load_all(run_dir)[:2]
     if task != cfg.env:  # the same policy on the other ant: same observation and action sizes
         program = Program(cfg, env=envs.make(task, episode_length=cfg.episode_length))
+    low, high = program.eval_env.unwrapped._healthy_z_range  # the Brax ant's own range (0.2-1.0 m)
     rollout = jax.jit(program.rollout, static_argnums=(2, 3))
     out = []
     for seed in range(cfg.seeds):
@@ -48,7 +48,7 @@ def gait(run_dir: str, task: str | None = None, episodes: int = 2) -> list[dict]
         out.append({"seed": seed, "return": float(np.mean(np.sum(rewards * live, axis=1))),
                     "length": float(np.mean(np.sum(live, axis=1))),
                     "vx": float(np.sum(obs[:, 1:, VX] * live) / np.sum(live)),
-                    "healthy": float(np.sum(((z >= HEALTHY_Z[0]) & (z <= HEALTHY_Z[1])) * live) / np.sum(live))})
+                    "healthy": float(np.sum(((z >= low) & (z <= high)) * live) / np.sum(live))})
     return out
 
 
