@@ -54,7 +54,7 @@
 #                 ant, hopper, halfcheetah) starved the two non-ant ones (~100-200 steps/s): give
 #                 Brax seeds one `seq` line each. Brax SAC on hopper is ~3x slower than on ant (~950
 #                 env steps/s alone, ~1,130 s per 1M-step seed from process start: `seq 595`, then `monitor`;
-#                 2026-12-24, one H100: 1,216 s, covered by `seq 570` and `monitor 590`, ending 40 s into a
+#                 2026-12-24, one H100: 1,216 s, over `seq 570` and `monitor 590`, ending ~90 s into a
 #                 third call). A TF32 hopper SAC run (train --preset hopper-sac-gpu --matmul-precision
 #                 default) after it reached 870k steps in the 420 s left: ~2,340 env steps/s per seed.
 #                 A 5-seed cell too long for one session (humanoid_rllab, 3M steps) runs as parts, one
