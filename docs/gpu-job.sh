@@ -79,8 +79,9 @@
 #   bench64 SECS  SAC-NF / SAC at 64 seeds and the 64-seed SAC row at TF32 (~9 min)
 #   parts64 SECS  the parts at 1 and 64 seeds, SAC at 1 and 64 seeds, rejax at 64 seeds (~9 min)
 #   sweep64 SECS  issue 19's one-GPU row: `nfsac bench sweep` on hopper-sac-gpu, 64 agents as 8 alphas x 8
-#                 seeds against 64 seeds (traced and constant), 2 rounds of 2 segments of 10,240 steps
-#                 (checked on the 2-core CPU at 2 agents, 2026-12-24: rc 0)
+#                 seeds against 64 seeds (traced; $SWEEP_PROGRAMS, default seeds,sweep: add seeds_const
+#                 for the constant program too), $SWEEP_ROUNDS (default 2) rounds of 2 segments of 10,240
+#                 steps (checked on the 2-core CPU at 2 agents with all three programs, 2026-12-24: rc 0)
 mode=$1; secs=${2:-550}
 R=/tmp/runs; L=/tmp/logs; mkdir -p $R $L $OUT
 t0=$(date +%s)
@@ -180,8 +181,8 @@ case $mode in
   sweep64)
     mkdir -p $R/bench-sweep; nvidia-smi -L > $R/bench-sweep/device.txt 2>&1
     timeout $(( secs - 20 )) python3 -m nfsac_jax bench sweep --preset hopper-sac-gpu --agents 64 \
-      --alphas 0.02,0.05,0.1,0.2,0.3,0.5,0.7,1.0 --eval-every 10240 --segments 2 --rounds 2 \
-      > $R/bench-sweep/sweep64.json 2> $L/sweep64.log
+      --alphas 0.02,0.05,0.1,0.2,0.3,0.5,0.7,1.0 --eval-every 10240 --segments 2 --rounds ${SWEEP_ROUNDS:-2} \
+      --programs ${SWEEP_PROGRAMS:-seeds,sweep} > $R/bench-sweep/sweep64.json 2> $L/sweep64.log
     echo "rc $?"; cat $R/bench-sweep/sweep64.json; tail -5 $L/sweep64.log; pack ;;
   *) echo "job.sh: unknown mode $mode; allowed: train one par seq host monitor stop cmdbuf bench64 parts64 sweep64" >&2; exit 2 ;;
 esac

@@ -197,3 +197,20 @@ def test_nonfinite_is_reported_with_seed_setting_and_step(tmp_path):
     text = str(err.value)
     assert "(lr=1e+12)" in text and "seed 0" in text and "environment step" in text
     assert err.value.setting == "lr=1e+12"
+
+
+def test_bench_sweep_times_the_programs_asked_for_against_the_first(capsys):
+    from nfsac_jax.bench import main as bench
+
+    argv = ["sweep", "--agents", "2", "--alphas", "0.02,0.1", "--eval-every", "100", "--segments", "1",
+            "--rounds", "1"]
+    assert bench(argv + ["--programs", "sweep,seeds"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    # the programs run in their fixed order, the first named is the reference of the ratios
+    assert out["reference"] == "seeds" and list(out["rows"]) == ["seeds", "sweep"]
+    assert out["rows"]["seeds"]["vs_seeds"] == 1.0
+    sw = out["rows"]["sweep"]
+    assert sw["s_per_segment"] > 0 and sw["vs_seeds"] == sw["s_per_segment"] / out["rows"]["seeds"]["s_per_segment"]
+    assert sw["s_per_agent_segment"] == sw["s_per_segment"] / 2
+    assert_refused(bench, argv + ["--programs", "seeds,bogus"], capsys,
+                   "programs: got 'seeds,bogus'; allowed: a comma list of seeds_const, seeds, sweep")

@@ -5,7 +5,8 @@ segment after a warm-up (compile) call, in interleaved rounds (the machine may b
     seeds_const   N seeds, hyperparameters as compile-time constants (the program before sweeps)
     seeds         N seeds, hyperparameters as traced inputs (what `nfsac train` runs now)
     sweep         the grid of --alphas x N/len(alphas) seeds, traced (one program)
-Reported: median seconds per segment and per agent-segment, and the ratios to seeds_const.
+Reported: median seconds per segment and per agent-segment, and the ratios to the first program
+timed (seeds_const unless --programs leaves it out: the sweep's cost is then read against seeds).
 """
 from __future__ import annotations
 
@@ -14,6 +15,9 @@ import time
 
 import jax
 import numpy as np
+
+
+PROGRAMS = ("seeds_const", "seeds", "sweep")
 
 
 def run(argv: list[str]) -> dict:
@@ -28,7 +32,14 @@ def run(argv: list[str]) -> dict:
     p.add_argument("--eval-every", type=int, default=500)
     p.add_argument("--segments", type=int, default=3, help="timed segments per round")
     p.add_argument("--rounds", type=int, default=3)
+    p.add_argument("--programs", default=",".join(PROGRAMS),
+                   help="which programs to time, a comma list of " + ", ".join(PROGRAMS))
     args = p.parse_args(argv)
+    programs = [n for n in args.programs.split(",") if n]
+    bad = [n for n in programs if n not in PROGRAMS]
+    if bad or not programs:
+        raise ConfigError("programs", f"got {args.programs!r}; allowed: a comma list of {', '.join(PROGRAMS)}")
+    programs = [n for n in PROGRAMS if n in programs]
     alphas = [float(a) for a in args.alphas.split(",")]
     if args.agents % len(alphas):
         raise ConfigError("agents", f"{args.agents} agents do not divide over {len(alphas)} alphas")
@@ -48,7 +59,8 @@ def run(argv: list[str]) -> dict:
         jax.block_until_ready(m)
         return {"seg": seg, "state": state, "hp": hp, "compile_s": time.perf_counter() - t, "times": []}
 
-    runs = {"seeds_const": build(plain, False), "seeds": build(plain, True), "sweep": build(swept, True)}
+    specs = {"seeds_const": (plain, False), "seeds": (plain, True), "sweep": (swept, True)}
+    runs = {name: build(*specs[name]) for name in programs}
     for _ in range(args.rounds):
         for r in runs.values():
             for _ in range(args.segments):
@@ -59,9 +71,10 @@ def run(argv: list[str]) -> dict:
     out = {"preset": args.preset, "agents": args.agents, "alphas": alphas, "eval_every": args.eval_every,
            "num_envs": plain.num_envs, "updates_per_iter": plain.updates_per_iter,
            "timed_segments": args.segments * args.rounds, "devices": str(jax.devices()[0].platform), "rows": {}}
-    ref = float(np.median(runs["seeds_const"]["times"]))
+    out["reference"] = programs[0]
+    ref = float(np.median(runs[programs[0]]["times"]))
     for name, r in runs.items():
         med = float(np.median(r["times"]))
         out["rows"][name] = {"s_per_segment": med, "s_per_agent_segment": med / args.agents,
-                             "vs_seeds_const": med / ref, "first_call_s": r["compile_s"]}
+                             f"vs_{programs[0]}": med / ref, "first_call_s": r["compile_s"]}
     return out
