@@ -85,17 +85,67 @@ def test_brax_sac_trains_into_a_run_folder_that_the_table_reads(tmp_path):
     with pytest.raises(ValueError, match="not empty"):
         brax_sac.run(cfg, out, progress=False, environment=env)
 
-    # a part trained in another process (Brax seed 2) merges with the 2-seed run into one run folder
+    # eval_mode after (the default) is Brax's in-loop evaluation moved after training: the same rows
+    assert cfg["eval_mode"] == "after"
+    inline = brax_sac.train_seed(dict(cfg, eval_mode="inline"), 0, environment=env)
+    for a, b in zip(rows[0], inline, strict=True):
+        for k in ("env_steps", "eval_return", "eval_return_std", "q_loss", "pi_loss", "alpha"):
+            if b[k] == "":  # no training metrics yet (the evaluation at step 0): read back as NaN
+                assert a[k] != a[k], (k, a, b)
+            else:
+                assert a[k] == pytest.approx(b[k], rel=1e-6), (k, a, b)
+
+    # a part trained in another process (Brax seed 2, evaluated inline) merges with the 2-seed run
     part, _ = _tiny(seeds=1)
-    part["first_seed"] = 2
+    part.update(first_seed=2, eval_mode="inline")
     other = str(tmp_path / "part2")
     brax_sac.run(part, other, progress=False, environment=env)
     merged = str(tmp_path / "merged")
     s = brax_sac.merge(merged, [out, other])
     cfg_merged = json.load(open(os.path.join(merged, "config.json")))
     assert cfg_merged["seeds"] == 3 and cfg_merged["brax_seeds"] == [0, 1, 2]
+    assert cfg_merged["eval_modes"] == ["after", "after", "inline"] and "eval_mode" not in cfg_merged
     assert sorted(read_metrics(merged)) == [0, 1, 2]
     single = json.load(open(os.path.join(other, "summary.json")))["per_seed_max_eval_return"]
     assert s["per_seed_max_eval_return"] == pytest.approx(per_seed + single)
     with pytest.raises(ValueError, match="seeds repeat"):
         brax_sac.merge(str(tmp_path / "again"), [out, out])
+
+
+def _evaluations(evaluator, params):
+    return [evaluator.run_evaluation(p, {"training/alpha": 1.0}) for p in params]
+
+
+@pytest.mark.mjx  # Brax's evaluator unrolled on the real MJX hopper (two compiles, ~1 min on the CPU)
+def test_deferred_evaluation_is_brax_evaluators_on_mjx_hopper():
+    """eval_mode `after` evaluates each recorded policy with the key Brax's own evaluator draws for
+    it, through Brax's own unroll: the returns equal Brax's in-loop evaluations, on the real physics."""
+    import functools
+
+    import jax
+    from brax import envs as brax_envs
+    from brax.training import acting
+    from brax.training.acme import running_statistics, specs
+    from brax.training.agents.sac import networks as sac_networks
+
+    brax_sac.patch_jax()
+    env = brax_sac.brax_env("hopper")
+    eval_env = brax_envs.training.wrap(env, episode_length=40, action_repeat=1)
+    nets = sac_networks.make_sac_networks(env.observation_size, env.action_size)
+    policy_fn = functools.partial(sac_networks.make_inference_fn(nets), deterministic=True)
+    norm = running_statistics.init_state(specs.Array((env.observation_size,), jax.numpy.float32))
+    params = [(norm, nets.policy_network.init(k)) for k in jax.random.split(jax.random.PRNGKey(3), 3)]
+    args = (eval_env, policy_fn, 2, 40, 1, jax.random.PRNGKey(7))
+
+    inline = _evaluations(acting.Evaluator(*args), params)
+    deferred = brax_sac.DeferredEvaluator(*args)
+    assert _evaluations(deferred, params) == [{"training/alpha": 1.0}] * 3  # nothing run yet
+    after = deferred.evaluate()
+    for name in ("eval/episode_reward", "eval/episode_reward_std", "eval/avg_episode_length"):
+        assert [a[name] for a in after] == pytest.approx([b[name] for b in inline], rel=1e-5, abs=1e-4), name
+    returns = [b["eval/episode_reward"] for b in inline]
+    assert len(set(returns)) == 3 and all(r > 0 for r in returns)  # three policies, three returns
+    # in chunks (padded to one compiled shape), the same
+    again = brax_sac.DeferredEvaluator(*args)
+    _evaluations(again, params)
+    assert [a["eval/episode_reward"] for a in again.evaluate(chunk=2)] == pytest.approx(returns, rel=1e-5)

@@ -14,6 +14,16 @@ replay 1M, min replay = our start steps, reward scaling 1, 256x256 policy and Q 
 observation normalisation, deterministic evaluation of `eval_episodes` episodes, one evaluation
 every ~`eval_every` steps. Settings that cannot be made equal are listed in `DIFFERENCES` (and in
 each run's config.json).
+
+Evaluation (`eval_mode`): Brax's trainer evaluates after each epoch, stepping its evaluation episodes'
+1,000 steps one after another while training waits; on a GPU that is most of a hopper seed's time
+(docs/RESULTS.md). `after` (the default) runs the same evaluations after training instead: a stand-in
+for Brax's `acting.Evaluator` records each epoch's policy parameters and the key Brax's evaluator
+would have drawn for it, and `DeferredEvaluator.evaluate` then runs Brax's own unroll
+(`Evaluator._generate_eval_unroll`) for all of them in one vmapped call. Training is untouched (the
+evaluator's key is split off before training starts); the returns equal the in-loop ones
+(tests/test_brax_peer.py, Brax's `fast` env and MJX hopper, on the CPU). `inline` runs Brax's
+evaluator as Brax does.
 """
 from __future__ import annotations
 
@@ -29,14 +39,18 @@ DIFFERENCES = (
     "evaluation grid: Brax trains (steps - prefill) / (num_evals - 1) steps per epoch, rounded up to whole "
     "iterations (10,176 at the gpu protocol) vs ours every 10,240",
     "episode ends: Brax's own EpisodeWrapper/AutoResetWrapper (time-limit ends bootstrap as in ours)",
-    "evaluation episodes run in Brax's separate evaluator after each epoch (ours: overlapped)",
+    "evaluation episodes run by Brax's own evaluator (eval_mode inline: after each epoch while training "
+    "waits; after: every epoch's policy, with the key Brax's evaluator draws for it, evaluated after "
+    "training in one call vmapped over the policies) vs ours overlapped with training",
     "seeds run one after another (Brax cannot vmap seeds) vs ours vmapped in one program",
 )
 
 TASKS = ("ant", "halfcheetah", "hopper", "walker2d", "humanoid")
+EVAL_MODES = ("after", "inline")
 
 
-def settings(task: str, protocol: str, seeds: int, steps: int | None, first_seed: int = 0) -> dict:
+def settings(task: str, protocol: str, seeds: int, steps: int | None, first_seed: int = 0,
+             eval_mode: str = "after") -> dict:
     """The run's config.json: our SAC preset's settings at `protocol`, checked before anything runs."""
     from nfsac_jax.config import presets
 
@@ -52,6 +66,8 @@ def settings(task: str, protocol: str, seeds: int, steps: int | None, first_seed
         raise ValueError(f"seeds: must be an integer >= 1, got {seeds!r}")
     if not isinstance(first_seed, int) or first_seed < 0:
         raise ValueError(f"first_seed: must be an integer >= 0, got {first_seed!r}")
+    if eval_mode not in EVAL_MODES:
+        raise ValueError(f"eval_mode: got {eval_mode!r}; allowed: {', '.join(EVAL_MODES)}")
     steps = ours["steps"] if steps is None else steps
     if not isinstance(steps, int) or steps < ours["start_steps"] + ours["num_envs"]:
         raise ValueError(f"steps: must be an integer >= start steps + num_envs = "
@@ -63,7 +79,7 @@ def settings(task: str, protocol: str, seeds: int, steps: int | None, first_seed
         "buffer_size": ours["buffer_size"], "start_steps": ours["start_steps"], "lr": ours["lr"],
         "gamma": ours["gamma"], "tau": ours["tau"], "reward_scale": 1.0, "hidden": [256, 256],
         "critic_hidden": [256, 256], "episode_length": 1000, "eval_every": ours["eval_every"], "eval_episodes": ours["eval_episodes"],
-        "num_evals": steps // ours["eval_every"] + 1, "differences": list(DIFFERENCES),
+        "num_evals": steps // ours["eval_every"] + 1, "eval_mode": eval_mode, "differences": list(DIFFERENCES),
     }
 
 
@@ -92,19 +108,81 @@ def brax_env(task: str):
     return envs.make_task(task).unwrapped.env
 
 
-def train_seed(cfg: dict, seed: int, on_eval=None, environment=None) -> list[dict]:
+class DeferredEvaluator:
+    """Takes the place of Brax's `acting.Evaluator` inside `sac.train` (same constructor): its
+    `run_evaluation` records the policy parameters and draws the unroll key exactly as Brax's does,
+    runs nothing and returns the training metrics alone; `evaluate()` runs Brax's own unroll for every
+    recorded policy in one call, vmapped over the policies (`chunk` at a time), and returns Brax's
+    metrics for each, in order."""
+
+    def __init__(self, eval_env, eval_policy_fn, num_eval_envs, episode_length, action_repeat, key):
+        from brax.training import acting
+
+        self._brax = acting.Evaluator(eval_env, eval_policy_fn, num_eval_envs, episode_length,
+                                      action_repeat, key)
+        self._key = key
+        self.pending = []  # (policy params, unroll key), one per run_evaluation call
+
+    def run_evaluation(self, policy_params, training_metrics, aggregate_episodes: bool = True):
+        import jax
+
+        self._key, unroll_key = jax.random.split(self._key)  # as acting.Evaluator.run_evaluation
+        self.pending.append((policy_params, unroll_key))
+        return dict(training_metrics)
+
+    def evaluate(self, chunk: int | None = None) -> list[dict]:
+        import jax
+        import numpy as np
+        from brax.training import acting
+
+        unroll = self._brax._generate_eval_unroll
+        unroll = getattr(unroll, "__wrapped__", unroll)  # the function Brax jits (with donation)
+        batched = jax.jit(jax.vmap(unroll, in_axes=(None, 0, 0)))
+        state0 = self._brax._eval_state_to_donate
+        out, n = [], len(self.pending)
+        chunk = n if chunk is None else chunk
+        for lo in range(0, n, chunk):
+            part = self.pending[lo:lo + chunk]
+            pad = part + [part[-1]] * (chunk - len(part))  # one compiled shape for every chunk
+            params = jax.tree_util.tree_map(lambda *x: jax.numpy.stack(x), *[p for p, _ in pad])
+            keys = jax.numpy.stack([k for _, k in pad])
+            metrics = jax.tree_util.tree_map(np.asarray, batched(state0, params, keys).info["eval_metrics"])
+            for i in range(len(part)):
+                m = jax.tree_util.tree_map(lambda x: x[i], metrics)
+                lengths = np.maximum(m.episode_steps, 1.0).astype(float)
+                row = {}
+                for fn, suffix in ((np.mean, ""), (np.std, "_std")):
+                    for name, value in m.episode_metrics.items():
+                        row[f"eval/episode_{name}{suffix}"] = acting._agg_fn(
+                            value, fn, True, name.endswith("per_step"), lengths)
+                row["eval/avg_episode_length"] = float(np.mean(m.episode_steps))
+                out.append(row)
+        return out
+
+
+class _Acting:
+    """Brax's `acting` module as `sac.train` sees it, with `Evaluator` replaced."""
+
+    def __init__(self, real, evaluator):
+        self._real, self.Evaluator = real, evaluator
+
+    def __getattr__(self, name):
+        return getattr(self._real, name)
+
+
+def train_seed(cfg: dict, seed: int, on_eval=None, environment=None, on_epoch=None) -> list[dict]:
     """Seed `seed` (0-based in the run; Brax's seed first_seed + seed) of Brax's SAC; a metrics row
-    (our columns) per evaluation, `on_eval(row)` as each comes. `environment`: a Brax env to train
-    instead of the task's (tests use Brax's tiny `fast` env)."""
+    (our columns) per evaluation, `on_eval(row)` as each comes (with eval_mode `after`, all after
+    training; `on_epoch(step)` after each epoch then). `environment`: a Brax env to train instead of
+    the task's (tests use Brax's tiny `fast` env)."""
     patch_jax()
     from brax.training.agents.sac import train as brax_train
 
     rows, t0 = [], time.perf_counter()
+    mode = cfg.get("eval_mode", "inline")  # run folders from before eval_mode evaluated inline
 
     def progress(step, metrics):
-        ret = float(metrics.get("eval/episode_reward", math.nan))
-        row = {"seed": seed, "env_steps": int(step), "eval_return": ret,
-               "eval_return_std": float(metrics.get("eval/episode_reward_std", math.nan)),
+        row = {"seed": seed, "env_steps": int(step), "eval_return": math.nan, "eval_return_std": math.nan,
                "eval_env_steps": int(step), "train_return": "",
                "q_loss": float(metrics.get("training/critic_loss", math.nan)),
                "pi_loss": float(metrics.get("training/actor_loss", math.nan)),
@@ -113,21 +191,49 @@ def train_seed(cfg: dict, seed: int, on_eval=None, environment=None) -> list[dic
         for k in ("q_loss", "pi_loss", "alpha"):
             if not math.isfinite(row[k]):
                 row[k] = ""
-        if not math.isfinite(ret):
-            raise FloatingPointError(f"Brax SAC: non-finite evaluation return at env step {step}, seed {seed}")
         rows.append(row)
+        if mode == "inline":
+            evaluated(row, metrics)
+        elif on_epoch is not None:
+            on_epoch(int(step))
+
+    def evaluated(row, metrics):
+        row["eval_return"] = ret = float(metrics.get("eval/episode_reward", math.nan))
+        row["eval_return_std"] = float(metrics.get("eval/episode_reward_std", math.nan))
+        if not math.isfinite(ret):
+            raise FloatingPointError(f"Brax SAC: non-finite evaluation return at env step {row['env_steps']}, "
+                                     f"seed {seed}")
         if on_eval is not None:
             on_eval(row)
 
-    brax_train.train(
-        environment=environment or brax_env(cfg["env"]), num_timesteps=cfg["steps"],
-        episode_length=cfg["episode_length"],
-        num_envs=cfg["num_envs"], num_eval_envs=cfg["eval_episodes"], deterministic_eval=True,
-        learning_rate=cfg["lr"], discounting=cfg["gamma"], tau=cfg["tau"], seed=cfg["first_seed"] + seed,
-        batch_size=cfg["batch_size"], num_evals=cfg["num_evals"], normalize_observations=False,
-        reward_scaling=cfg["reward_scale"], min_replay_size=cfg["start_steps"],
-        max_replay_size=cfg["buffer_size"], grad_updates_per_step=cfg["updates_per_iter"],
-        progress_fn=progress)
+    recorders = []
+
+    def deferred(*args, **kw):
+        recorders.append(DeferredEvaluator(*args, **kw))
+        return recorders[-1]
+
+    real_acting = brax_train.acting
+    if mode == "after":
+        brax_train.acting = _Acting(real_acting, deferred)
+    try:
+        brax_train.train(
+            environment=environment or brax_env(cfg["env"]), num_timesteps=cfg["steps"],
+            episode_length=cfg["episode_length"],
+            num_envs=cfg["num_envs"], num_eval_envs=cfg["eval_episodes"], deterministic_eval=True,
+            learning_rate=cfg["lr"], discounting=cfg["gamma"], tau=cfg["tau"], seed=cfg["first_seed"] + seed,
+            batch_size=cfg["batch_size"], num_evals=cfg["num_evals"], normalize_observations=False,
+            reward_scaling=cfg["reward_scale"], min_replay_size=cfg["start_steps"],
+            max_replay_size=cfg["buffer_size"], grad_updates_per_step=cfg["updates_per_iter"],
+            progress_fn=progress)
+    finally:
+        brax_train.acting = real_acting
+    if mode == "after":
+        (recorder,) = recorders
+        results = recorder.evaluate()
+        if len(results) != len(rows):
+            raise RuntimeError(f"Brax SAC: {len(results)} recorded evaluations for {len(rows)} epochs")
+        for row, metrics in zip(rows, results):
+            evaluated(row, metrics)
     return rows
 
 
@@ -192,7 +298,12 @@ def run(cfg: dict, out: str, resume: bool = False, overwrite: bool = False, prog
                 print(f"brax_sac {cfg['env']} seed {seed}: step {row['env_steps']} eval {row['eval_return']:.1f} "
                       f"({row['wall_s']:.0f}s)", flush=True)
 
-        rows_by_seed[seed] = train_seed(cfg, seed, on_eval, environment)
+        def on_epoch(step):
+            if progress:
+                print(f"brax_sac {cfg['env']} seed {seed}: step {step} ({time.perf_counter() - t0:.0f}s; "
+                      f"evaluated after training)", flush=True)
+
+        rows_by_seed[seed] = train_seed(cfg, seed, on_eval, environment, on_epoch)
         flush()
     rows = flush()
     summary = summarize(rows, cfg["seeds"], wall_s=time.perf_counter() - t0)
@@ -213,7 +324,9 @@ def merge(out: str, parts) -> dict:
             raise ValueError(f"parts: {part!r} is not a finished Brax SAC run folder (no summary.json)")
         with open(os.path.join(part, "config.json")) as f:
             cfgs.append(json.load(f))
-    same = lambda c: {k: v for k, v in c.items() if k not in ("seeds", "first_seed")}  # noqa: E731
+    # parts may differ in how their evaluations were scheduled (eval_mode: the same evaluations)
+    same = lambda c: {k: v for k, v in c.items()  # noqa: E731
+                      if k not in ("seeds", "first_seed", "eval_mode", "differences")}
     for part, c in zip(parts, cfgs):
         if c.get("trainer") != "brax" or same(c) != same(cfgs[0]):
             raise ValueError(f"parts: {part!r} has other settings than {parts[0]!r}")
@@ -227,7 +340,10 @@ def merge(out: str, parts) -> dict:
         for seed, seed_rows in sorted(read_metrics(part).items()):
             rows += [_row(r, offset + seed) for r in seed_rows]
         offset += c["seeds"]
-    cfg = dict(cfgs[0], seeds=offset, first_seed=None, brax_seeds=firsts)
+    cfg = dict(cfgs[0], seeds=offset, first_seed=None, brax_seeds=firsts,
+               eval_modes=[c.get("eval_mode", "inline") for c in cfgs for _ in range(c["seeds"])])
+    cfg.pop("eval_mode", None)
+    cfg["differences"] = list(DIFFERENCES)
     os.makedirs(out, exist_ok=True)
     atomic_write(os.path.join(out, "config.json"), json.dumps(cfg, indent=2))
     atomic_write(os.path.join(out, "metrics.csv"), csv_text(rows))
@@ -249,6 +365,8 @@ def main(argv=None) -> int:
     ap.add_argument("--first-seed", type=int, default=0, help="Brax's seed of the run's seed 0 (parallel parts)")
     ap.add_argument("--merge", nargs="+", metavar="PART", help="merge finished run folders into --out; trains nothing")
     ap.add_argument("--steps", type=int, default=None, help="environment steps per seed (default: the preset's)")
+    ap.add_argument("--eval-mode", default="after", help="after (every epoch's policy evaluated after training, "
+                    "in one vmapped call) | inline (Brax's evaluator after each epoch)")
     ap.add_argument("--out", required=True, help="run folder")
     ap.add_argument("--resume", action="store_true", help="keep the seeds a stopped run finished")
     ap.add_argument("--overwrite", action="store_true")
@@ -266,7 +384,7 @@ def main(argv=None) -> int:
     try:
         if args.task is None:
             raise ValueError(f"task: required; allowed: {', '.join(TASKS)}")
-        cfg = settings(args.task, args.protocol, args.seeds, args.steps, args.first_seed)
+        cfg = settings(args.task, args.protocol, args.seeds, args.steps, args.first_seed, args.eval_mode)
         if os.path.isdir(args.out) and os.listdir(args.out) and not (args.resume or args.overwrite):
             raise ValueError(f"out: {args.out!r} is not empty; pass --resume to continue it or --overwrite to replace it")
     except ValueError as err:
