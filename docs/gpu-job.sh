@@ -55,7 +55,8 @@
 #                 Brax seeds one `seq` line each. Brax SAC on hopper is ~3x slower than on ant (~950
 #                 env steps/s alone, ~1,130 s per 1M-step seed from process start: `seq 595`, then `monitor`;
 #                 2026-12-24, one H100: 1,216 s, over `seq 570` and `monitor 590`, ending ~90 s into a
-#                 third call). A TF32 hopper SAC run (train --preset hopper-sac-gpu --matmul-precision
+#                 third call; Brax's evaluator in its loop, as before `--eval-mode after`, the default since
+#                 2026-12-24 and not yet timed here). A TF32 hopper SAC run (train --preset hopper-sac-gpu --matmul-precision
 #                 default) after it reached 870k steps in the 420 s left: ~2,340 env steps/s per seed.
 #                 A 5-seed cell too long for one session (humanoid_rllab, 3M steps) runs as parts, one
 #                 per session, e.g. SEQ="train --quiet --preset humanoid_rllab-sacnf-gpu --seeds 2
