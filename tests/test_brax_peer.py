@@ -45,6 +45,19 @@ def test_cli_bad_input_exits_2_and_touches_nothing(tmp_path, capsys):
     assert "task: got 'nope'" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "x").exists()
 
+    # a run folder from before eval_mode (evaluated inline) resumes only as inline
+    old = tmp_path / "inline"
+    old.mkdir()
+    saved = brax_sac.settings("hopper", "gpu", 3, None)
+    del saved["eval_mode"]
+    (old / "config.json").write_text(json.dumps(saved))
+    assert main(["brax-sac", "--task", "hopper", "--resume", "--out", str(old)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "eval_mode: the run in" in err[0] and "pass --eval-mode inline" in err[0], err
+    assert sorted(os.listdir(old)) == ["config.json"] and json.loads((old / "config.json").read_text()) == saved
+    assert main(["brax-sac", "--task", "hopper", "--eval-mode", "later", "--out", str(tmp_path / "y")]) == 2
+    assert "eval_mode: got 'later'; allowed: after, inline" in capsys.readouterr().err
+
 
 def _tiny(seeds):
     import brax.envs
@@ -84,6 +97,9 @@ def test_brax_sac_trains_into_a_run_folder_that_the_table_reads(tmp_path):
     assert open(os.path.join(out, "metrics.csv")).read() == before
     with pytest.raises(ValueError, match="not empty"):
         brax_sac.run(cfg, out, progress=False, environment=env)
+    with pytest.raises(ValueError, match="eval_mode: the run in .* has 'after', this call 'inline'"):
+        brax_sac.run(dict(cfg, eval_mode="inline"), out, resume=True, progress=False, environment=env)
+    assert open(os.path.join(out, "metrics.csv")).read() == before
 
     # eval_mode after (the default) is Brax's in-loop evaluation moved after training: the same rows
     assert cfg["eval_mode"] == "after"

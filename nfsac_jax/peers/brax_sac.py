@@ -257,6 +257,22 @@ def _row(r: dict, seed: int) -> dict:
     return dict(row, seed=seed, env_steps=int(r["env_steps"]), eval_env_steps=int(r["eval_env_steps"]))
 
 
+def check_resume(cfg: dict, out: str) -> None:
+    """Refuse (ValueError naming the field) to resume the run in `out` with other settings."""
+    path = os.path.join(out, "config.json")
+    if not os.path.isfile(path):
+        return
+    with open(path) as f:
+        saved = json.load(f)
+    for name in ("env", "protocol", "steps", "num_envs", "updates_per_iter", "batch_size"):
+        if saved.get(name) != cfg[name]:
+            raise ValueError(f"{name}: the run in {out!r} has {saved.get(name)!r}, this call {cfg[name]!r}")
+    # one run folder, one evaluation schedule (folders from before eval_mode evaluated inline)
+    had, has = saved.get("eval_mode", "inline"), cfg.get("eval_mode", "inline")
+    if had != has:
+        raise ValueError(f"eval_mode: the run in {out!r} has {had!r}, this call {has!r}; pass --eval-mode {had}")
+
+
 def run(cfg: dict, out: str, resume: bool = False, overwrite: bool = False, progress: bool = True,
         environment=None) -> dict:
     """Train cfg["seeds"] seeds one after another into the run folder `out`; returns the summary.
@@ -267,11 +283,7 @@ def run(cfg: dict, out: str, resume: bool = False, overwrite: bool = False, prog
         raise ValueError(f"out: {out!r} is not empty; pass --resume to continue it or --overwrite to replace it")
     rows_by_seed = {}
     if resume and os.path.isfile(os.path.join(out, "config.json")):
-        with open(os.path.join(out, "config.json")) as f:
-            saved = json.load(f)
-        for name in ("env", "protocol", "steps", "num_envs", "updates_per_iter", "batch_size"):
-            if saved.get(name) != cfg[name]:
-                raise ValueError(f"{name}: the run in {out!r} has {saved.get(name)!r}, this call {cfg[name]!r}")
+        check_resume(cfg, out)
         rows_by_seed = {s: r for s, r in _done_seeds(out, cfg).items() if s < cfg["seeds"]}
     os.makedirs(out, exist_ok=True)
     if overwrite:
@@ -387,6 +399,8 @@ def main(argv=None) -> int:
         cfg = settings(args.task, args.protocol, args.seeds, args.steps, args.first_seed, args.eval_mode)
         if os.path.isdir(args.out) and os.listdir(args.out) and not (args.resume or args.overwrite):
             raise ValueError(f"out: {args.out!r} is not empty; pass --resume to continue it or --overwrite to replace it")
+        if args.resume:
+            check_resume(cfg, args.out)
     except ValueError as err:
         print(f"nfsac brax-sac: error: {err}", file=sys.stderr)
         return 2
