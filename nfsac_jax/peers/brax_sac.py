@@ -112,8 +112,8 @@ class DeferredEvaluator:
     """Takes the place of Brax's `acting.Evaluator` inside `sac.train` (same constructor): its
     `run_evaluation` records the policy parameters and draws the unroll key exactly as Brax's does,
     runs nothing and returns the training metrics alone; `evaluate()` runs Brax's own unroll for every
-    recorded policy in one call, vmapped over the policies (`chunk` at a time), and returns Brax's
-    metrics for each, in order."""
+    recorded policy in one call, vmapped over the policies (`chunk` at a time), and returns for each,
+    in order, the metrics of Brax's we read (episode reward mean and std, mean episode length)."""
 
     def __init__(self, eval_env, eval_policy_fn, num_eval_envs, episode_length, action_repeat, key):
         from brax.training import acting
@@ -133,7 +133,6 @@ class DeferredEvaluator:
     def evaluate(self, chunk: int | None = None) -> list[dict]:
         import jax
         import numpy as np
-        from brax.training import acting
 
         unroll = self._brax._generate_eval_unroll
         unroll = getattr(unroll, "__wrapped__", unroll)  # the function Brax jits (with donation)
@@ -147,16 +146,10 @@ class DeferredEvaluator:
             params = jax.tree_util.tree_map(lambda *x: jax.numpy.stack(x), *[p for p, _ in pad])
             keys = jax.numpy.stack([k for _, k in pad])
             metrics = jax.tree_util.tree_map(np.asarray, batched(state0, params, keys).info["eval_metrics"])
-            for i in range(len(part)):
-                m = jax.tree_util.tree_map(lambda x: x[i], metrics)
-                lengths = np.maximum(m.episode_steps, 1.0).astype(float)
-                row = {}
-                for fn, suffix in ((np.mean, ""), (np.std, "_std")):
-                    for name, value in m.episode_metrics.items():
-                        row[f"eval/episode_{name}{suffix}"] = acting._agg_fn(
-                            value, fn, True, name.endswith("per_step"), lengths)
-                row["eval/avg_episode_length"] = float(np.mean(m.episode_steps))
-                out.append(row)
+            # the metrics we read, aggregated over the episodes as run_evaluation does
+            reward, steps = metrics.episode_metrics["reward"], metrics.episode_steps
+            out += [{"eval/episode_reward": np.mean(reward[i]), "eval/episode_reward_std": np.std(reward[i]),
+                     "eval/avg_episode_length": np.mean(steps[i])} for i in range(len(part))]
         return out
 
 
