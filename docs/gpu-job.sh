@@ -56,8 +56,9 @@
 #                 env steps/s alone, ~1,130 s per 1M-step seed from process start: `seq 595`, then `monitor`;
 #                 2026-12-24, one H100: 1,216 s, over `seq 570` and `monitor 590`, ending ~90 s into a
 #                 third call; Brax's evaluator in its loop, as before `--eval-mode after`, the default since
-#                 2026-12-24 and not yet timed here). A TF32 hopper SAC run (train --preset hopper-sac-gpu --matmul-precision
-#                 default) after it reached 870k steps in the 420 s left: ~2,340 env steps/s per seed.
+#                 2026-12-24). With `--eval-mode after` (2026-12-24, one H200): 448 s and 388 s per hopper
+#                 seed from process start, two seeds and a full TF32 hopper SAC run (531 s) in `seq 570`,
+#                 `monitor 590`, `monitor 330`. The `gpu` presets train at TF32 (`default`) since then.
 #                 A 5-seed cell too long for one session (humanoid_rllab, 3M steps) runs as parts, one
 #                 per session, e.g. SEQ="train --quiet --preset humanoid_rllab-sacnf-gpu --seeds 2
 #                 --first-seed 0 --out /tmp/runs/parts/humanoid_rllab-sacnf-gpu-s01" (then -s23 with

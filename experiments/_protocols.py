@@ -16,7 +16,11 @@ gpu:   the update-to-data-1 protocol of the paper's tables on a GPU: 64 environm
        updates per iteration with batch 256 (the paper's), i.e. one update of 256 samples per
        environment step as in the paper, CleanRL and SB3 (fast: 1/8 update of 512); everything else
        as fast (5 vmapped seeds, 10,240 start steps, evaluation every 10,240 steps with 10 episodes,
-       overlapped). Measured cost: docs/BENCHMARKS.md.
+       overlapped), and matmul precision "default" (TF32 on an NVIDIA GPU; plain float32 on the
+       CPU): hopper SAC learned as it did at "highest" over a full 5-seed run (docs/RESULTS.md, "TF32
+       on hopper"), and 64 seeds trained 1.73x faster (docs/BENCHMARKS.md). The core table's runs of
+       2026-12-21/22 were trained at "highest" (each run's config.json says so). Measured cost:
+       docs/BENCHMARKS.md.
 All write a full checkpoint (replay included) every ~100,000 steps and at the end.
 """
 
@@ -26,7 +30,8 @@ PROTOCOLS = {
     "fast": dict(num_envs=128, updates_per_iter=16, batch_size=512, start_steps=10_240, eval_every=10_240,
                  eval_episodes=10, seeds=5, checkpoint_every=102_400, eval_mode="overlap"),
     "gpu": dict(num_envs=64, updates_per_iter=64, batch_size=256, start_steps=10_240, eval_every=10_240,
-                eval_episodes=10, seeds=5, checkpoint_every=102_400, eval_mode="overlap"),
+                eval_episodes=10, seeds=5, checkpoint_every=102_400, eval_mode="overlap",
+                matmul_precision="default"),
 }
 
 # Shared by every agent (paper + public SAC-NF code defaults).

@@ -89,7 +89,7 @@ class Config:
     analysis_states: int = 1000          # states (from the replay) for that KL
     analysis_samples: int = 500          # Monte Carlo samples per state
     keep: int = 2                        # checkpoints kept
-    matmul_precision: str = "highest"    # TF32 can hurt RL stability: highest by default
+    matmul_precision: str = "highest"    # TF32 can hurt RL stability; the gpu protocol sets "default"
     # per_leaf: Adam leaf by leaf. flat: each group's Adam on one vector of its leaves (optax.flatten):
     # the same updates (up to float rounding) in fewer compiled kernels, for the latency-bound GPU update; on the 2-core CPU
     # no faster (docs/BENCHMARKS.md) and not measured on a GPU yet, so not the default.

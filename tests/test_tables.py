@@ -42,6 +42,25 @@ def test_mujoco_table_cells_and_param_ratio(tmp_path):
     assert "| hopper | - | - | - | - | - |" in md_paper
 
 
+def test_gpu_protocol_trains_at_tf32_and_a_highest_run_is_another_training(tmp_path):
+    # The gpu protocol's matmul precision is "default" (TF32 on a GPU) since the full hopper SAC run
+    # at TF32 learned as the "highest" one did; the other protocols stay at "highest".
+    from nfsac_jax.config import presets, resolve
+
+    protocols = {}
+    for name in presets():
+        protocols.setdefault(name.rsplit("-", 1)[-1], set()).add(resolve(name).matmul_precision)
+    assert protocols["gpu"] == {"default"} and protocols["fast"] == protocols["paper"] == {"highest"}
+    # The core table's runs were trained at "highest": their own cells stand, but they are not the
+    # same training as an ablation preset that now trains at TF32.
+    root = str(tmp_path)
+    old = dict(resolve("hopper-sacnf-gpu").to_dict(), out="runs/hopper-sacnf-gpu", matmul_precision="highest")
+    fake_run(root, "hopper-sacnf-gpu", [3300.0, 3500.0], 3_871, config=old)
+    md, _, _ = build("mujoco", [root], "gpu")
+    assert "| hopper | - | 3400 +- 100 | - | - | - |" in md
+    md, _, _ = build("ablation", [root], "gpu")
+    assert "| ablation_hopper | - | - |" in md
+
 def test_a_one_seed_cell_says_so_instead_of_a_zero_spread(tmp_path):
     root = str(tmp_path)
     fake_run(root, "ant-sac-gpu", [1000.0, 1200.0], 77_072)
