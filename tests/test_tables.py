@@ -61,6 +61,7 @@ def test_gpu_protocol_trains_at_tf32_and_a_highest_run_is_another_training(tmp_p
     md, _, _ = build("ablation", [root], "gpu")
     assert "| ablation_hopper | - | - |" in md
 
+
 def test_a_one_seed_cell_says_so_instead_of_a_zero_spread(tmp_path):
     root = str(tmp_path)
     fake_run(root, "ant-sac-gpu", [1000.0, 1200.0], 77_072)
