@@ -172,7 +172,7 @@ def train_seed(cfg: dict, seed: int, on_eval=None, environment=None, on_epoch=No
     from brax.training.agents.sac import train as brax_train
 
     rows, t0 = [], time.perf_counter()
-    mode = cfg.get("eval_mode", "inline")  # run folders from before eval_mode evaluated inline
+    mode = cfg["eval_mode"]
 
     def progress(step, metrics):
         row = {"seed": seed, "env_steps": int(step), "eval_return": math.nan, "eval_return_std": math.nan,
@@ -250,10 +250,13 @@ def _row(r: dict, seed: int) -> dict:
     return dict(row, seed=seed, env_steps=int(r["env_steps"]), eval_env_steps=int(r["eval_env_steps"]))
 
 
-def check_resume(cfg: dict, out: str) -> None:
-    """Refuse (ValueError naming the field) to resume the run in `out` with other settings."""
+def check_out(cfg: dict, out: str, resume: bool, overwrite: bool) -> None:
+    """Refuse (ValueError naming the field) a run folder `out` that is not empty without resume or
+    overwrite, or whose run has other settings than `cfg` when resuming it. Nothing is touched."""
+    if os.path.isdir(out) and os.listdir(out) and not (resume or overwrite):
+        raise ValueError(f"out: {out!r} is not empty; pass --resume to continue it or --overwrite to replace it")
     path = os.path.join(out, "config.json")
-    if not os.path.isfile(path):
+    if not (resume and os.path.isfile(path)):
         return
     with open(path) as f:
         saved = json.load(f)
@@ -261,7 +264,7 @@ def check_resume(cfg: dict, out: str) -> None:
         if saved.get(name) != cfg[name]:
             raise ValueError(f"{name}: the run in {out!r} has {saved.get(name)!r}, this call {cfg[name]!r}")
     # one run folder, one evaluation schedule (folders from before eval_mode evaluated inline)
-    had, has = saved.get("eval_mode", "inline"), cfg.get("eval_mode", "inline")
+    had, has = saved.get("eval_mode", "inline"), cfg["eval_mode"]
     if had != has:
         raise ValueError(f"eval_mode: the run in {out!r} has {had!r}, this call {has!r}; pass --eval-mode {had}")
 
@@ -272,11 +275,9 @@ def run(cfg: dict, out: str, resume: bool = False, overwrite: bool = False, prog
     `resume` keeps the seeds a stopped run finished (same config) and trains the rest."""
     from nfsac_jax.runner import csv_text, atomic_write, summarize
 
-    if os.path.isdir(out) and os.listdir(out) and not (resume or overwrite):
-        raise ValueError(f"out: {out!r} is not empty; pass --resume to continue it or --overwrite to replace it")
+    check_out(cfg, out, resume, overwrite)
     rows_by_seed = {}
     if resume and os.path.isfile(os.path.join(out, "config.json")):
-        check_resume(cfg, out)
         rows_by_seed = {s: r for s, r in _done_seeds(out, cfg).items() if s < cfg["seeds"]}
     os.makedirs(out, exist_ok=True)
     if overwrite:
@@ -390,10 +391,7 @@ def main(argv=None) -> int:
         if args.task is None:
             raise ValueError(f"task: required; allowed: {', '.join(TASKS)}")
         cfg = settings(args.task, args.protocol, args.seeds, args.steps, args.first_seed, args.eval_mode)
-        if os.path.isdir(args.out) and os.listdir(args.out) and not (args.resume or args.overwrite):
-            raise ValueError(f"out: {args.out!r} is not empty; pass --resume to continue it or --overwrite to replace it")
-        if args.resume:
-            check_resume(cfg, args.out)
+        check_out(cfg, args.out, args.resume, args.overwrite)  # before anything compiles
     except ValueError as err:
         print(f"nfsac brax-sac: error: {err}", file=sys.stderr)
         return 2
