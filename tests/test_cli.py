@@ -94,6 +94,14 @@ def test_resume_incompatible_and_corrupt(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "lr" in err and "checkpoint" in err
     assert main(BASE + tiny + ["--resume", "--steps", "0"]) == 2
+    # `--out DIR --resume` alone takes the run's own config (config.json): it extends the run; a flag
+    # given that differs from it is still refused by name
+    capsys.readouterr()
+    assert main(["train", "--out", out, "--resume", "--lr", "0.1", "--quiet"]) == 2
+    assert "lr: checkpoint has" in capsys.readouterr().err
+    assert main(["train", "--out", out, "--resume", "--steps", "200", "--quiet"]) == 0
+    with open(os.path.join(out, "metrics.csv")) as f:
+        assert [line.split(",")[1] for line in f.readlines()[1:]] == ["100", "200"]  # seed, env_steps
     # corrupt every file of the checkpoint's metadata: a clear error, nothing overwritten
     ck = os.path.join(out, "checkpoints")
     before = {}
@@ -109,6 +117,16 @@ def test_resume_incompatible_and_corrupt(tmp_path, capsys):
     assert len(err) == 1 and "corrupt" in err[0], err
     for p, data in before.items():
         assert open(p, "rb").read() == data
+
+
+def test_resume_of_an_unreadable_config_is_refused(tmp_path, capsys):
+    out = tmp_path / "r"
+    out.mkdir()
+    (out / "config.json").write_text("{not json")
+    assert main(["train", "--out", str(out), "--resume"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "resume:" in err[0] and "config.json is not a readable run config" in err[0], err
+    assert (out / "config.json").read_text() == "{not json" and os.listdir(out) == ["config.json"]
 
 
 def test_help_lists_presets_and_tasks():

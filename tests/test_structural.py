@@ -115,7 +115,12 @@ def test_resume_skips_the_finished_run_and_resumes_the_other(swept, tmp_path, ca
     assert metrics_rows(part / "flows=2") == metrics_rows(swept / "flows=2")  # resumed = uninterrupted
     strip = lambda s: [{k: v for k, v in p.items() if k != "wall_s"} for p in s["settings"]]  # noqa: E731
     assert strip(json.load(open(part / "summary.json"))) == strip(json.load(open(swept / "summary.json")))
-    # another grid, or no --resume, is refused and changes nothing
+    # another grid, or no --resume, is refused and changes nothing; `--out DIR --resume` alone reads
+    # the plan's config and grid (sweep.json): every run finished, both skipped
+    capsys.readouterr()
+    assert exit_code(main, ["train", "--out", str(part), "--resume"]) == 0
+    out = capsys.readouterr().out
+    assert "[1/2] flows=1: finished, skipped" in out and "[2/2] flows=2: finished, skipped" in out, out
     before = {p: os.stat(p).st_mtime_ns for p in part.rglob("*") if p.is_file()}
     for argv, expect in (([*GRID[:1], "flows=1,3", *GRID[2:], "--resume"], "resume: sweep: the folder's structural grid"),
                          (GRID, "exists and is not empty; pass --resume")):
