@@ -15,8 +15,9 @@ __version__ = "0.1.0"
 def train(config=None, *, resume: bool = False, overwrite: bool = False, progress: bool = False, **overrides):
     """Train and return a `runner.Result` (rows, summary, final state).
 
-    `config` is a `Config`, a dict of fields, a preset name, or None (the env's default preset);
-    keyword overrides apply on top. Bad values raise `ConfigError` before anything compiles.
+    `config` is a `Config`, a dict of fields, a preset name, or None (the env's default preset; with
+    resume=True and out=DIR, the run's own config, as `nfsac train --out DIR --resume`); keyword
+    overrides apply on top. Bad values raise `ConfigError` before anything compiles.
     A `sweep` with structural fields (e.g. sweep={"flows": [1, 4], "alpha": [0.05, 0.1]}) runs one
     program per structural setting and returns a `structural.Result` (nfsac_jax/structural.py).
     """
@@ -24,8 +25,15 @@ def train(config=None, *, resume: bool = False, overwrite: bool = False, progres
 
     from nfsac_jax import sweep as sweep_lib
     from nfsac_jax.config import Config, resolve
-    from nfsac_jax.runner import run
+    from nfsac_jax.runner import run, saved_config
 
+    saved = saved_config(overrides["out"]) if config is None and resume and overrides.get("out") else None
+    if saved is not None:  # the run's own config (and structural grid), the overrides on top
+        config, grid = saved
+        config = Config.from_dict({**config, **overrides})
+        if grid and "sweep" not in overrides:
+            config = dataclasses.replace(config, sweep=config.sweep + grid)
+        overrides = {}
     if isinstance(config, Config):
         cfg = dataclasses.replace(config, **overrides) if overrides else config
         cfg = dataclasses.replace(cfg, sweep=sweep_lib.normalise(cfg.sweep))

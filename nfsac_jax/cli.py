@@ -178,29 +178,6 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _saved_run(out: str):
-    """The config a run folder was trained with (its config.json; a structural sweep's sweep.json,
-    with its grid), as (config dict, structural grid); None where the folder holds neither."""
-    import json
-    import os
-
-    from nfsac_jax import structural
-    from nfsac_jax.config import ConfigError
-
-    path = os.path.join(out, structural.PLAN if structural.is_sweep(out) else "config.json")
-    if not os.path.isfile(path):
-        return None
-    try:
-        with open(path) as f:
-            saved = json.load(f)
-        if path.endswith(structural.PLAN):
-            return dict(saved["config"]), structural.normalise(saved["structural"])
-        return dict(saved), ()
-    except (OSError, ValueError, KeyError, TypeError) as err:
-        raise ConfigError("resume", f"{path} is not a readable run config ({type(err).__name__}: {err}); "
-                          f"give the run's --preset and flags again") from None
-
-
 def _cmd_train(args) -> int:
     from nfsac_jax.config import ConfigError, resolve, validate
 
@@ -215,7 +192,9 @@ def _cmd_train(args) -> int:
             from nfsac_jax.sweep import parse, split
 
             overrides["sweep"], grid = split(parse(args.sweep))
-        saved = _saved_run(args.out) if args.resume and args.preset is None and args.out else None
+        from nfsac_jax.runner import saved_config
+
+        saved = saved_config(args.out) if args.resume and args.preset is None and args.out else None
         if saved is not None:  # `--out DIR --resume`: the run's own config, the flags given on top
             from nfsac_jax.config import Config
 

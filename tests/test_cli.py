@@ -1,4 +1,5 @@
 """CLI: bad input exits 2 with one line naming the field, before compiling, touching nothing."""
+import json
 import os
 import subprocess
 import sys
@@ -100,6 +101,7 @@ def test_resume_incompatible_and_corrupt(tmp_path, capsys):
     assert main(["train", "--out", out, "--resume", "--lr", "0.1", "--quiet"]) == 2
     assert "lr: checkpoint has" in capsys.readouterr().err
     assert main(["train", "--out", out, "--resume", "--steps", "200", "--quiet"]) == 0
+    assert json.load(open(os.path.join(out, "config.json")))["batch_size"] == 16  # the run's own, not the preset's
     with open(os.path.join(out, "metrics.csv")) as f:
         assert [line.split(",")[1] for line in f.readlines()[1:]] == ["100", "200"]  # seed, env_steps
     # corrupt every file of the checkpoint's metadata: a clear error, nothing overwritten

@@ -107,18 +107,18 @@ def test_resume_skips_the_finished_run_and_resumes_the_other(swept, tmp_path, ca
 
     import nfsac_jax
 
-    res = nfsac_jax.train("four_goals-sacnf", **TINY, sweep={"flows": [1, 2], "alpha": ALPHAS}, out=str(part),
-                          resume=True, progress=True)
+    # no preset, no sweep: resume=True with out=DIR reads the plan's config and grid (sweep.json)
+    res = nfsac_jax.train(out=str(part), resume=True, progress=True)
     assert res.runs[0] is None and res.runs[1] is not None  # flows=1 skipped, flows=2 trained on
     assert "[1/2] flows=1: finished, skipped" in capsys.readouterr().out
     assert {n: os.stat(part / "flows=1" / n).st_mtime_ns for n in finished} == finished
     assert metrics_rows(part / "flows=2") == metrics_rows(swept / "flows=2")  # resumed = uninterrupted
     strip = lambda s: [{k: v for k, v in p.items() if k != "wall_s"} for p in s["settings"]]  # noqa: E731
     assert strip(json.load(open(part / "summary.json"))) == strip(json.load(open(swept / "summary.json")))
-    # another grid, or no --resume, is refused and changes nothing; `--out DIR --resume` alone reads
-    # the plan's config and grid (sweep.json): every run finished, both skipped
+    # the same with the preset and grid given (the CLI's `--out DIR --resume` alone: tests/test_cli.py):
+    # every run finished, both skipped; another grid, or no --resume, is refused and changes nothing
     capsys.readouterr()
-    assert exit_code(main, ["train", "--out", str(part), "--resume"]) == 0
+    assert exit_code(main, ["train", *[f for f in FLAGS if f != "--quiet"], *GRID, "--out", str(part), "--resume"]) == 0
     out = capsys.readouterr().out
     assert "[1/2] flows=1: finished, skipped" in out and "[2/2] flows=2: finished, skipped" in out, out
     before = {p: os.stat(p).st_mtime_ns for p in part.rglob("*") if p.is_file()}
