@@ -59,6 +59,9 @@
 #                 2026-12-24). With `--eval-mode after` (2026-12-24, one H200): 448 s and 388 s per hopper
 #                 seed from process start, two seeds and a full TF32 hopper SAC run (531 s) in `seq 570`,
 #                 `monitor 590`, `monitor 330`. The `gpu` presets train at TF32 (`default`) since then.
+#                 The hopper target-entropy sweep (train --quiet --preset hopper-sac-gpu --sweep
+#                 target_entropy=-3,-1.5: 2 settings x 5 seeds in one program), one H100, 2026-12-24:
+#                 592.6 s for its 10 agents, over `seq 560` and `monitor 160` (done 90 s into it).
 #                 A 5-seed cell too long for one session (humanoid_rllab, 3M steps) runs as parts, one
 #                 per session, e.g. SEQ="train --quiet --preset humanoid_rllab-sacnf-gpu --seeds 2
 #                 --first-seed 0 --out /tmp/runs/parts/humanoid_rllab-sacnf-gpu-s01" (then -s23 with
