@@ -192,9 +192,11 @@ def _cmd_train(args) -> int:
             from nfsac_jax.sweep import parse, split
 
             overrides["sweep"], grid = split(parse(args.sweep))
-        from nfsac_jax.runner import saved_config
+        saved = None
+        if args.resume and args.preset is None and args.out:
+            from nfsac_jax.runner import saved_config
 
-        saved = saved_config(args.out) if args.resume and args.preset is None and args.out else None
+            saved = saved_config(args.out)
         if saved is not None:  # `--out DIR --resume`: the run's own config, the flags given on top
             from nfsac_jax.config import Config
 
