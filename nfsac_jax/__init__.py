@@ -25,12 +25,11 @@ def train(config=None, *, resume: bool = False, overwrite: bool = False, progres
 
     from nfsac_jax import sweep as sweep_lib
     from nfsac_jax.config import Config, resolve
-    from nfsac_jax.runner import run, saved_config
+    from nfsac_jax.runner import resume_config, run
 
-    saved = saved_config(overrides["out"]) if config is None and resume and overrides.get("out") else None
-    if saved is not None:  # the run's own config (and structural grid), the overrides on top
-        config, grid = saved
-        config = Config.from_dict({**config, **overrides})
+    resumed = resume_config(overrides["out"], overrides) if config is None and resume and overrides.get("out") else None
+    if resumed is not None:  # the run's own config (and structural grid), the overrides on top
+        config, grid = resumed
         if grid and "sweep" not in overrides:
             config = dataclasses.replace(config, sweep=config.sweep + grid)
         overrides = {}

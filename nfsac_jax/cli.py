@@ -192,17 +192,14 @@ def _cmd_train(args) -> int:
             from nfsac_jax.sweep import parse, split
 
             overrides["sweep"], grid = split(parse(args.sweep))
-        saved = None
-        if args.resume and args.preset is None and args.out:
-            from nfsac_jax.runner import saved_config
+        resumed = None
+        if args.resume and args.preset is None and args.out:  # the run's own config, the flags on top
+            from nfsac_jax.runner import resume_config
 
-            saved = saved_config(args.out)
-        if saved is not None:  # `--out DIR --resume`: the run's own config, the flags given on top
-            from nfsac_jax.config import Config
-
-            config, saved_grid = saved
+            resumed = resume_config(args.out, overrides)
+        if resumed is not None:
+            cfg, saved_grid = resumed
             grid = grid if args.sweep else saved_grid
-            cfg = Config.from_dict({**config, **{k: v for k, v in overrides.items() if v is not None}})
         else:
             cfg = resolve(args.preset, **overrides)
         from envs.host import is_host

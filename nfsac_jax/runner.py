@@ -135,24 +135,26 @@ def check_memory(cfg: Config, obs_size: int, act_size: int, devices: int = 1) ->
                           f"{have / 2**30:.2f} GiB free; lower --buffer-size or --seeds")
 
 
-def saved_config(out: str) -> Optional[tuple[dict, tuple]]:
-    """The config a run folder was trained with, as (config dict, structural grid): its config.json
-    (grid ()), or a structural sweep's sweep.json (the shared config and the grid); None where the
-    folder holds neither. What `--out DIR --resume` without a preset continues."""
+def resume_config(out: str, overrides: dict) -> Optional[tuple[Config, tuple]]:
+    """The config a run folder was trained with, with `overrides` (None values ignored) on top, and
+    its structural grid: from its config.json (grid ()), or a structural sweep's sweep.json (the
+    shared config and the grid); None where the folder holds neither. What `--out DIR --resume`
+    without a preset continues (prepare_out then compares it with the checkpoint's)."""
     from nfsac_jax import structural
 
-    path = os.path.join(out, structural.PLAN if structural.is_sweep(out) else "config.json")
+    plan = structural.is_sweep(out)
+    path = os.path.join(out, structural.PLAN if plan else "config.json")
     if not os.path.isfile(path):
         return None
     try:
         with open(path) as f:
             saved = json.load(f)
-        if path.endswith(structural.PLAN):
-            return dict(saved["config"]), structural.normalise(saved["structural"])
-        return dict(saved), ()
-    except (OSError, ValueError, KeyError, TypeError) as err:
+        config, grid = (saved["config"], structural.normalise(saved["structural"])) if plan else (saved, ())
+        given = {k: v for k, v in overrides.items() if v is not None}
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as err:
         raise ConfigError("resume", f"{path} is not a readable run config ({type(err).__name__}: {err}); "
                           f"give the run's preset and flags again") from None
+    return Config.from_dict({**config, **given}), grid
 
 
 def prepare_out(cfg: Config, resume: bool, overwrite: bool) -> Optional[dict]:

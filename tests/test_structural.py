@@ -115,10 +115,13 @@ def test_resume_skips_the_finished_run_and_resumes_the_other(swept, tmp_path, ca
     assert metrics_rows(part / "flows=2") == metrics_rows(swept / "flows=2")  # resumed = uninterrupted
     strip = lambda s: [{k: v for k, v in p.items() if k != "wall_s"} for p in s["settings"]]  # noqa: E731
     assert strip(json.load(open(part / "summary.json"))) == strip(json.load(open(swept / "summary.json")))
-    # the same with the preset and grid given (the CLI's `--out DIR --resume` alone: tests/test_cli.py):
-    # every run finished, both skipped; another grid, or no --resume, is refused and changes nothing
+    # the same with the preset and grid given, and with `--out DIR --resume` alone: every run
+    # finished, both skipped; another grid, or no --resume, is refused and changes nothing
     capsys.readouterr()
     assert exit_code(main, ["train", *[f for f in FLAGS if f != "--quiet"], *GRID, "--out", str(part), "--resume"]) == 0
+    out = capsys.readouterr().out
+    assert "[1/2] flows=1: finished, skipped" in out and "[2/2] flows=2: finished, skipped" in out, out
+    assert exit_code(main, ["train", "--out", str(part), "--resume"]) == 0  # the CLI reads sweep.json too
     out = capsys.readouterr().out
     assert "[1/2] flows=1: finished, skipped" in out and "[2/2] flows=2: finished, skipped" in out, out
     before = {p: os.stat(p).st_mtime_ns for p in part.rglob("*") if p.is_file()}
