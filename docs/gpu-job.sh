@@ -62,6 +62,9 @@
 #                 The hopper target-entropy sweep (train --quiet --preset hopper-sac-gpu --sweep
 #                 target_entropy=-3,-1.5: 2 settings x 5 seeds in one program), one H100, 2026-12-24:
 #                 592.6 s for its 10 agents, over `seq 560` and `monitor 160` (done 90 s into it).
+#                 Brax's SAC on walker2d (`--eval-mode after`; one H200, 2026-12-24): 624 s (seed 0)
+#                 and ~540 s (seed 1) from process start, over `seq 570` and `monitor 575`; GPU busy
+#                 ~3 min after the first start (imports, compile), so a Brax seed needs ~650 s left.
 #                 A 5-seed cell too long for one session (humanoid_rllab, 3M steps) runs as parts, one
 #                 per session, e.g. SEQ="train --quiet --preset humanoid_rllab-sacnf-gpu --seeds 2
 #                 --first-seed 0 --out /tmp/runs/parts/humanoid_rllab-sacnf-gpu-s01" (then -s23 with
@@ -86,7 +89,8 @@
 #   sweep64 SECS  issue 19's one-GPU row: `nfsac bench sweep` on hopper-sac-gpu, 64 agents as 8 alphas x 8
 #                 seeds against 64 seeds (traced; $SWEEP_PROGRAMS, default seeds,sweep: add seeds_const
 #                 for the constant program too), $SWEEP_ROUNDS (default 2) rounds of 2 segments of 10,240
-#                 steps (checked on the 2-core CPU at 2 agents with all three programs, 2026-12-24: rc 0)
+#                 steps (checked on the 2-core CPU at 2 agents with all three programs, 2026-12-24: rc 0;
+#                 one H200, 2026-12-24, SWEEP_ROUNDS=1: 231 s in all, docs/BENCHMARKS.md "Sweeps")
 mode=$1; secs=${2:-550}
 R=/tmp/runs; L=/tmp/logs; mkdir -p $R $L $OUT
 t0=$(date +%s)
