@@ -65,6 +65,9 @@
 #                 Brax's SAC on walker2d (`--eval-mode after`; one H200, 2026-12-24): 624 s (seed 0)
 #                 and ~540 s (seed 1) from process start, over `seq 570` and `monitor 575`; GPU busy
 #                 ~3 min after the first start (imports, compile), so a Brax seed needs ~650 s left.
+#                 Later seeds load Brax's programs from the persistent cache the seq lines set (checked
+#                 on the 2-core CPU: a second walker2d seed at --steps 20480 added no cache entry and
+#                 took 117 s against the first's 180 s), so each seed as its own process costs no recompile.
 #                 A 5-seed cell too long for one session (humanoid_rllab, 3M steps) runs as parts, one
 #                 per session, e.g. SEQ="train --quiet --preset humanoid_rllab-sacnf-gpu --seeds 2
 #                 --first-seed 0 --out /tmp/runs/parts/humanoid_rllab-sacnf-gpu-s01" (then -s23 with
