@@ -30,7 +30,7 @@ def train(config=None, *, resume: bool = False, overwrite: bool = False, progres
     resumed = resume_config(overrides["out"], overrides) if config is None and resume and overrides.get("out") else None
     if resumed is not None:  # the run's own config (and structural grid), the overrides on top
         config, grid = resumed
-        if grid and "sweep" not in overrides:
+        if grid:
             config = dataclasses.replace(config, sweep=config.sweep + grid)
         overrides = {}
     if isinstance(config, Config):

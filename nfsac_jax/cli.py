@@ -199,7 +199,7 @@ def _cmd_train(args) -> int:
             resumed = resume_config(args.out, overrides)
         if resumed is not None:
             cfg, saved_grid = resumed
-            grid = grid if args.sweep else saved_grid
+            grid = grid or saved_grid  # the saved grid is () where --sweep was given
         else:
             cfg = resolve(args.preset, **overrides)
         from envs.host import is_host

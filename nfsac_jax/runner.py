@@ -138,8 +138,9 @@ def check_memory(cfg: Config, obs_size: int, act_size: int, devices: int = 1) ->
 def resume_config(out: str, overrides: dict) -> Optional[tuple[Config, tuple]]:
     """The config a run folder was trained with, with `overrides` (None values ignored) on top, and
     its structural grid: from its config.json (grid ()), or a structural sweep's sweep.json (the
-    shared config and the grid); None where the folder holds neither. What `--out DIR --resume`
-    without a preset continues (prepare_out then compares it with the checkpoint's)."""
+    shared config and the grid; () where `overrides` gives a sweep, which then replaces the saved
+    one); None where the folder holds neither. What `--out DIR --resume` without a preset continues
+    (prepare_out then compares it with the checkpoint's)."""
     from nfsac_jax import structural
 
     plan = structural.is_sweep(out)
@@ -154,7 +155,7 @@ def resume_config(out: str, overrides: dict) -> Optional[tuple[Config, tuple]]:
     except (OSError, ValueError, KeyError, TypeError, AttributeError) as err:
         raise ConfigError("resume", f"{path} is not a readable run config ({type(err).__name__}: {err}); "
                           f"give the run's preset and flags again") from None
-    return Config.from_dict({**config, **given}), grid
+    return Config.from_dict({**config, **given}), (() if "sweep" in given else grid)
 
 
 def prepare_out(cfg: Config, resume: bool, overwrite: bool) -> Optional[dict]:
