@@ -68,6 +68,7 @@
 #                 Later seeds load Brax's programs from the persistent cache the seq lines set (checked
 #                 on the 2-core CPU: a second walker2d seed at --steps 20480 added no cache entry and
 #                 took 117 s against the first's 180 s), so each seed as its own process costs no recompile.
+#                 One H100, 2026-12-24: walker2d seed 2 582 s, halfcheetah seed 0 ~620 s from process start.
 #                 A 5-seed cell too long for one session (humanoid_rllab, 3M steps) runs as parts, one
 #                 per session, e.g. SEQ="train --quiet --preset humanoid_rllab-sacnf-gpu --seeds 2
 #                 --first-seed 0 --out /tmp/runs/parts/humanoid_rllab-sacnf-gpu-s01" (then -s23 with
@@ -77,7 +78,7 @@
 #                 paper presets, each with the Adam layouts $HOST_LAYOUTS (default flat), the
 #                 schedules $HOST_SCHEDULES (default serial,overlap) and the host worker counts
 #                 $HOST_WORKERS (default 0,4: 5 seeds' envs here or in 1 + 4 shares) side by side,
-#                 parts_ms; ~4 min on an H200), then, if >150 s are left and HOST_MJX is not 0, the MJX paper protocol on the
+#                 parts_ms; ~4 min on an H200, 4m50s on an H100), then, if >150 s are left and HOST_MJX is not 0, the MJX paper protocol on the
 #                 same GPU (`bench gpu`, 1 env, 1 update per step); in runs/bench-host/. The flat and
 #                 per-leaf layouts were measured side by side on 2026-12-22 (docs/BENCHMARKS.md). (XLA's command buffers on/off
 #                 was measured 2026-12-21, no difference: docs/BENCHMARKS.md.)
