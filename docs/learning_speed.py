@@ -62,8 +62,10 @@ def table(a_dir: str, b_dir: str, thresholds) -> str:
             cells.append(cell + (f" ({never} never)" if never else ""))
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     (_, a), (_, b) = runs
-    p = [f"area: Welch p = {stats.ttest_ind(b['area'], a['area'], equal_var=False).pvalue:.2f}, "
-         f"Mann-Whitney p = {stats.mannwhitneyu(b['area'], a['area']).pvalue:.2f}"]
+    # Welch's t needs a variance on each side: a one-seed run (a Brax part) gets none, not "nan"
+    welch = (f"Welch p = {stats.ttest_ind(b['area'], a['area'], equal_var=False).pvalue:.2f}"
+             if min(len(a["area"]), len(b["area"])) > 1 else "Welch's test needs 2 seeds a run")
+    p = [f"area: {welch}, Mann-Whitney p = {stats.mannwhitneyu(b['area'], a['area']).pvalue:.2f}"]
     for t in thresholds:
         x, y = a["steps"][t], b["steps"][t]
         if None not in x and None not in y:

@@ -361,6 +361,10 @@ def test_learning_speed_areas_steps_to_thresholds_and_refusals(tmp_path, capsys)
     sweep = write("sweep", [[0, 10]], config={"seeds": 1, "sweep": {"alpha": [0.05, 0.1]}})
     assert learning_speed.main(["10", a, sweep]) == 2
     assert "a sweep" in capsys.readouterr().err
+    # a one-seed run (a Brax part) has no variance: no Welch p ("nan"), the rank test still runs
+    one = write("one", [[0, 30, 30, 30]])
+    md = learning_speed.table(a, one, [10])
+    assert "nan" not in md and "Welch's test needs 2 seeds a run, Mann-Whitney p = " in md
 
 
 def test_kl_figure_draws_the_in_training_kl_where_it_was_computed(tmp_path, capsys):
