@@ -14,6 +14,7 @@ BENCHMARKS = {
     "gpu": "nfsac_jax.bench.gpu",        # our SAC / SAC-NF vs Brax SAC on MJX hopper, one GPU
     "sweep": "nfsac_jax.bench.sweep",    # a sweep's cost per agent vs seeds alone (CPU)
     "host": "nfsac_jax.bench.host",      # the host runner (gym:Hopper-v5) at the paper protocol
+    "scale": "nfsac_jax.bench.scale",    # the agent axis sharded over 1, 2, 4, ... devices of one host
 }
 
 

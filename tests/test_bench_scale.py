@@ -1,0 +1,69 @@
+"""`nfsac bench scale` (nfsac_jax/bench/scale.py) on 2 forced CPU devices in a subprocess: one row per
+device count with the aggregate rate, its ratio to N x one device and the compile against one
+device's, the targets read from those rows, and the equality check of a run on one device against
+the same run sharded over both (trained past its start steps, so the losses are compared too).
+Bad counts are refused with the field's name before anything compiles."""
+import json
+import subprocess
+import sys
+
+import pytest
+
+from _helpers import assert_refused, subprocess_env
+
+
+def test_bench_scale_rows_targets_and_the_one_device_check():
+    argv = ["-m", "nfsac_jax", "bench", "scale", "--preset", "four_goals-sacnf", "--agents-per-device", "1",
+            "--eval-every", "300", "--segments", "1", "--rounds", "1", "--check-preset", "four_goals-sac",
+            "--check-seeds", "2", "--check-steps", "900"]
+    proc = subprocess.run([sys.executable, *argv], capture_output=True, text=True, env=subprocess_env(devices=2),
+                          timeout=1200)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    out = json.loads(proc.stdout)
+    assert out["devices_seen"] == 2 and list(out["rows"]) == ["1", "2"]
+    one, two = out["rows"]["1"], out["rows"]["2"]
+    assert (one["agents"], two["agents"]) == (1, 2)
+    assert (one["devices_holding_agents"], two["devices_holding_agents"]) == (1, 2)
+    assert one["vs_linear"] == 1.0 and one["compile_vs_1"] == 1.0
+    assert two["env_steps_per_s"] == pytest.approx(2 * 300 / two["s_per_segment"])
+    assert two["vs_linear"] == pytest.approx(two["env_steps_per_s"] / (2 * one["env_steps_per_s"]))
+    assert two["compile_vs_1"] == pytest.approx(two["compile_s"] / one["compile_s"])
+    assert one["finite"] and two["finite"]
+    throughput, compile_ = out["targets"].values()
+    assert throughput == (two["vs_linear"] >= 0.9) and compile_ == (two["compile_vs_1"] <= 1.2)
+    check = out["check"]
+    assert check["devices"] == [1, 2] and check["seeds"] == 2 and check["steps"] == 900
+    assert check["rows"] == 2 * 3 and check["integer_columns_equal"]
+    # the updates' losses and alpha are compared as well as the returns
+    assert check["float_cells"] >= 2 * 3 * 4
+    segments = check["by_segment"]
+    assert [s["env_steps"] for s in segments] == [300, 600, 900]
+    # after the first segment's ~44 updates the two runs differ only by float reduction order (~1e-7
+    # here); training amplifies that update by update (~1e-1 by 900 steps on this CPU), so the later
+    # segments' figures are reported, not bounded
+    assert segments[0]["rel"] <= 1e-5, segments
+    assert check["largest_difference"] == max(segments, key=lambda s: s["rel"])
+
+
+def test_largest_difference_compares_integers_exactly_and_floats_from_1_up():
+    from nfsac_jax.bench.scale import _largest_difference
+
+    a = [{"seed": 0, "env_steps": 10, "updates": 5, "eval_return": 100.0, "eval_return_std": 1e-6, "q_loss": "",
+          "wall_s": 1.0}]
+    b = [{**a[0], "eval_return": 99.0, "eval_return_std": 0.0, "wall_s": 2.0}]
+    d = _largest_difference(a, b)
+    assert d["integer_columns_equal"] and d["float_cells"] == 2  # wall_s and the empty cell left out
+    assert d["largest_difference"] == {"env_steps": 10, "column": "eval_return", "abs": 1.0, "rel": 0.01}
+    assert not _largest_difference(a, [{**b[0], "updates": 6}])["integer_columns_equal"]
+    assert not _largest_difference(a, [{**b[0], "q_loss": 0.5}])["integer_columns_equal"]  # empty against a value
+    assert not _largest_difference(a, a + a)["integer_columns_equal"]
+
+
+def test_bench_scale_refuses_bad_counts(capsys):
+    from nfsac_jax.bench import main as bench
+
+    # this process sees one device
+    assert_refused(bench, ["scale", "--devices", "1,2"], capsys,
+                   "devices: '1,2': a comma list of device counts from 1 to the 1 device(s) jax sees")
+    assert_refused(bench, ["scale", "--devices", "0"], capsys, "devices: '0' is not a comma list of positive integers")
+    assert_refused(bench, ["scale", "--agents-per-device", "0"], capsys, "agents_per_device: must be an integer >= 1")
