@@ -67,3 +67,18 @@ def test_bench_scale_refuses_bad_counts(capsys):
                    "devices: '1,2': a comma list of device counts from 1 to the 1 device(s) jax sees")
     assert_refused(bench, ["scale", "--devices", "0"], capsys, "devices: '0' is not a comma list of positive integers")
     assert_refused(bench, ["scale", "--agents-per-device", "0"], capsys, "agents_per_device: must be an integer >= 1")
+
+
+def test_bench_prints_only_its_json_on_stdout(tmp_path, monkeypatch, capsys):
+    # what a library prints while a benchmark runs (mujoco.mjx's "Failed to import warp: ..." on
+    # import, in every MJX benchmark's output before) goes to stderr: stdout parses as JSON
+    from nfsac_jax import bench
+
+    (tmp_path / "noisy_bench.py").write_text(
+        "def run(argv):\n    print('Failed to import warp: no module')\n    return {'argv': argv}\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setitem(bench.BENCHMARKS, "noisy", "noisy_bench")
+    assert bench.main(["noisy", "--x", "1"]) == 0
+    captured = capsys.readouterr()
+    assert json.loads(captured.out) == {"argv": ["--x", "1"]}
+    assert "Failed to import warp" in captured.err

@@ -4,6 +4,7 @@ Each benchmark module defines `run(argv: list[str]) -> dict`; the result is prin
 """
 from __future__ import annotations
 
+import contextlib
 import importlib
 import json
 import sys
@@ -41,7 +42,10 @@ def main(argv: list[str] | None = None) -> int:
     from nfsac_jax.config import ConfigError
 
     try:
-        result = importlib.import_module(BENCHMARKS[name]).run(rest)
+        # stdout carries the JSON alone: what libraries print while they load or run (mujoco.mjx
+        # prints "Failed to import warp: ..." on import) goes to stderr
+        with contextlib.redirect_stdout(sys.stderr):
+            result = importlib.import_module(BENCHMARKS[name]).run(rest)
     except ConfigError as err:  # a bad setting: one line, exit 2, before any compilation
         print(f"nfsac bench {name}: error: {err}", file=sys.stderr)
         return 2
