@@ -97,13 +97,17 @@
 #                 one H200, 2026-12-24, SWEEP_ROUNDS=1: 231 s in all, docs/BENCHMARKS.md "Sweeps")
 #   scale SECS    issue 20 on a kind with several GPUs (run with kind nvidia-h100-x2/x4/x8): `nfsac bench
 #                 scale` on hopper-sac-gpu, 64 agents per GPU on 1, 2, 4, ... of them side by side
-#                 ($SCALE_DEVICES, default all the powers of 2 up to every GPU), then the 1-GPU-against-all
-#                 check of hopper-sacnf-gpu (8 seeds on 4 or 8 GPUs, 6 on 2; 4 segments of 512 steps, the
-#                 first with ~300 updates: float rounding before training amplifies it); no persistent
-#                 cache, so every compile is timed cold; $SCALE_ARGS (more options, the last one wins); in
-#                 runs/bench-scale/. Checked on the 2-core CPU with 2 forced devices (2026-12-24: rc 0) as
+#                 ($SCALE_DEVICES, default all the powers of 2 up to every GPU), each compile timed cold (no
+#                 persistent cache); runs/bench-scale/scale.json, rewritten after the compiles and the timing.
+#                 ~100 s of compile per device count plus ~50 s of timing each (estimated from the one-GPU
+#                 hopper-sac-gpu programs): 1, 2, 4 and 8 GPUs may need all of a 590 s call.
+#   scalecheck SECS  the equality check of the same issue, in the next call: hopper-sacnf-gpu, 8 seeds (6
+#                 on 2 GPUs) on one GPU against all of them, 4 segments of 512 steps (the first with ~300
+#                 updates: float rounding before training amplifies it); runs/bench-scale/check.json.
+#                 Both checked on the 2-core CPU with 2 forced devices (2026-12-24: rc 0) with
 #                 SCALE_ARGS="--preset four_goals-sacnf --agents-per-device 1 --eval-every 300
-#                 --check-preset four_goals-sac --check-steps 900"
+#                 --check-preset four_goals-sac --check-eval-every 300 --check-steps 900" (more options;
+#                 the last one wins)
 mode=$1; secs=${2:-550}
 R=/tmp/runs; L=/tmp/logs; mkdir -p $R $L $OUT
 t0=$(date +%s)
@@ -206,10 +210,12 @@ case $mode in
       --alphas 0.02,0.05,0.1,0.2,0.3,0.5,0.7,1.0 --eval-every 10240 --segments 2 --rounds ${SWEEP_ROUNDS:-2} \
       --programs ${SWEEP_PROGRAMS:-seeds,sweep} > $R/bench-sweep/sweep64.json 2> $L/sweep64.log
     echo "rc $?"; cat $R/bench-sweep/sweep64.json; tail -5 $L/sweep64.log; pack ;;
-  scale)
+  scale|scalecheck)
     mkdir -p $R/bench-scale; nvidia-smi -L > $R/bench-scale/device.txt 2>&1
-    timeout $(( secs - 20 )) python3 -m nfsac_jax bench scale --preset hopper-sac-gpu --agents-per-device 64 \
-      --check-eval-every 512 --check-steps 2048 ${SCALE_DEVICES:+--devices $SCALE_DEVICES} $SCALE_ARGS > $R/bench-scale/scale.json 2> $L/scale.log
-    echo "rc $?"; cat $R/bench-scale/scale.json; tail -5 $L/scale.log; pack ;;
-  *) echo "job.sh: unknown mode $mode; allowed: train one par seq host monitor stop cmdbuf bench64 parts64 sweep64 scale" >&2; exit 2 ;;
+    if [ $mode = scale ]; then what="--check-seeds 0 --out $R/bench-scale/scale.json"
+    else what="--check-only --check-eval-every 512 --check-steps 2048 --out $R/bench-scale/check.json"; fi
+    timeout $(( secs - 20 )) python3 -m nfsac_jax bench scale --preset hopper-sac-gpu --agents-per-device 64 $what \
+      ${SCALE_DEVICES:+--devices $SCALE_DEVICES} $SCALE_ARGS > /dev/null 2> $L/$mode.log
+    echo "rc $?"; cat $R/bench-scale/*.json; tail -5 $L/$mode.log; pack ;;
+  *) echo "job.sh: unknown mode $mode; allowed: train one par seq host monitor stop cmdbuf bench64 parts64 sweep64 scale scalecheck" >&2; exit 2 ;;
 esac

@@ -12,14 +12,16 @@ import pytest
 from _helpers import assert_refused, subprocess_env
 
 
-def test_bench_scale_rows_targets_and_the_one_device_check():
+def test_bench_scale_rows_targets_and_the_one_device_check(tmp_path):
     argv = ["-m", "nfsac_jax", "bench", "scale", "--preset", "four_goals-sacnf", "--agents-per-device", "1",
             "--eval-every", "300", "--segments", "1", "--rounds", "1", "--check-preset", "four_goals-sac",
             "--check-seeds", "2", "--check-steps", "900"]
-    proc = subprocess.run([sys.executable, *argv], capture_output=True, text=True, env=subprocess_env(devices=2),
-                          timeout=1200)
+    saved = tmp_path / "scale.json"
+    proc = subprocess.run([sys.executable, *argv, "--out", str(saved)], capture_output=True, text=True,
+                          env=subprocess_env(devices=2), timeout=1200)
     assert proc.returncode == 0, proc.stderr[-3000:]
     out = json.loads(proc.stdout)
+    assert json.loads(saved.read_text()) == out  # the file's last write is the whole result
     assert out["devices_seen"] == 2 and list(out["rows"]) == ["1", "2"]
     one, two = out["rows"]["1"], out["rows"]["2"]
     assert (one["agents"], two["agents"]) == (1, 2)
@@ -44,6 +46,14 @@ def test_bench_scale_rows_targets_and_the_one_device_check():
     assert segments[0]["rel"] <= 1e-5, segments
     assert check["largest_difference"] == max(segments, key=lambda s: s["rel"])
 
+    # the check alone (a second call's share): no timed rows, the same comparison
+    proc = subprocess.run([sys.executable, *argv, "--check-only"], capture_output=True, text=True,
+                          env=subprocess_env(devices=2), timeout=1200)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    alone = json.loads(proc.stdout)
+    assert alone["rows"] == {} and "targets" not in alone and alone["timed_segments"] == 0
+    assert alone["check"]["by_segment"][0]["rel"] <= 1e-5 and alone["check"]["rows"] == check["rows"]
+
 
 def test_largest_difference_compares_integers_exactly_and_floats_from_1_up():
     from nfsac_jax.bench.scale import _largest_difference
@@ -59,7 +69,7 @@ def test_largest_difference_compares_integers_exactly_and_floats_from_1_up():
     assert not _largest_difference(a, a + a)["integer_columns_equal"]
 
 
-def test_bench_scale_refuses_bad_counts(capsys):
+def test_bench_scale_refuses_bad_counts(tmp_path, capsys):
     from nfsac_jax.bench import main as bench
 
     # this process sees one device
@@ -67,6 +77,11 @@ def test_bench_scale_refuses_bad_counts(capsys):
                    "devices: '1,2': a comma list of device counts from 1 to the 1 device(s) jax sees")
     assert_refused(bench, ["scale", "--devices", "0"], capsys, "devices: '0' is not a comma list of positive integers")
     assert_refused(bench, ["scale", "--agents-per-device", "0"], capsys, "agents_per_device: must be an integer >= 1")
+    assert_refused(bench, ["scale", "--check-only", "--check-seeds", "0"], capsys, "check_seeds: 0 (no check) with --check-only")
+    existing = tmp_path / "old.json"
+    existing.write_text("kept")
+    assert_refused(bench, ["scale", "--out", str(existing)], capsys, "out: ")
+    assert existing.read_text() == "kept"
 
 
 def test_bench_prints_only_its_json_on_stdout(tmp_path, monkeypatch, capsys):

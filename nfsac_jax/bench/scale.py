@@ -15,6 +15,10 @@ divide over them), and reports the largest difference of their metrics rows, ove
 segment: equal up to the order of float reductions, which training amplifies update by update;
 the integer columns must match exactly.
 
+--out FILE also writes the JSON to FILE (a new one) after the compiles, after the timing and after
+the check, so a call stopped by its time limit keeps what was measured; --check-only runs the check
+alone (a second call, when the timing and the check do not fit one).
+
 Memory: every timed program keeps its state (replays included) until the end, so device 0 holds
 the states of every N at once (hopper-sac-gpu, 64 agents: ~8 GiB each).
 """
@@ -22,7 +26,9 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import json
 import math
+import os
 import time
 
 import jax
@@ -84,7 +90,7 @@ def _largest_difference(a_rows: list[dict], b_rows: list[dict]) -> dict:
 
 
 def run(argv: list[str]) -> dict:
-    from nfsac_jax import runner, sweep as sweep_lib
+    from nfsac_jax import runner
     from nfsac_jax.config import ConfigError, resolve, validate
 
     p = argparse.ArgumentParser(prog="nfsac bench scale")
@@ -103,7 +109,14 @@ def run(argv: list[str]) -> dict:
     p.add_argument("--check-eval-every", type=int, default=None,
                    help="steps per segment of the check (default: --eval-every, else its preset's); a short "
                         "first segment holds few updates, so its difference is float rounding before training amplifies it")
+    p.add_argument("--check-only", action="store_true", help="no timed programs: the equality check alone")
+    p.add_argument("--out", default=None,
+                   help="also write the JSON to this new file after each stage (a call's time limit keeps what was measured)")
     args = p.parse_args(argv)
+    if args.out is not None and os.path.exists(args.out):
+        raise ConfigError("out", f"{args.out!r} exists; name a new file (nothing is overwritten)")
+    if args.check_only and args.check_seeds == 0:
+        raise ConfigError("check_seeds", "0 (no check) with --check-only leaves nothing to run; allowed: >= 1 or left out")
     available = len(jax.devices())
     ns = _device_counts(args.devices, available)
     for name, value in (("agents_per_device", args.agents_per_device), ("segments", args.segments),
@@ -128,6 +141,37 @@ def run(argv: list[str]) -> dict:
                                      analysis_every=0))
                  for n in sorted({1, top})}
 
+    one = cfgs[1]
+    out = {"benchmark": "scale", "date": datetime.date.today().isoformat(), "device": jax.devices()[0].device_kind,
+           "platform": jax.devices()[0].platform, "devices_seen": available, "jax": jax.__version__,
+           "preset": args.preset, "agents_per_device": args.agents_per_device, "eval_every": one.eval_every,
+           "num_envs": one.num_envs, "updates_per_iter": one.updates_per_iter,
+           "timed_segments": 0 if args.check_only else args.segments * args.rounds, "rows": {}}
+    write = (lambda: _write(args.out, out)) if args.out is not None else (lambda: None)
+    if not args.check_only:
+        runs = _time(cfgs, args.segments, args.rounds, out, write)
+        runs.clear()  # free the timed states before the check trains
+    if check is not None:
+        results = {n: runner.run(cfg, progress=False) for n, cfg in check.items()}
+        top = max(check)
+        out["check"] = {"preset": args.check_preset, "seeds": check[top].seeds, "steps": check[top].steps,
+                        "devices": [1, top],
+                        **_largest_difference(results[1].rows, results[top].rows)}
+        write()
+    return out
+
+
+def _write(path: str, out: dict) -> None:
+    from nfsac_jax.runner import atomic_write
+
+    atomic_write(path, json.dumps(out, indent=2) + "\n")
+
+
+def _time(cfgs: dict, segments: int, rounds: int, out: dict, write) -> dict:
+    """Compile, warm and time the programs of `cfgs` (device count -> config), the device counts
+    interleaved; fills out["rows"] and out["targets"], calling `write` after the compiles and at the end."""
+    from nfsac_jax import runner, sweep as sweep_lib
+
     runs = {}
     for n, cfg in cfgs.items():
         c = runner.compiled(cfg, n)
@@ -144,41 +188,28 @@ def run(argv: list[str]) -> dict:
         spread = len(jax.tree_util.tree_leaves(state)[0].sharding.device_set)  # the devices holding agents
         runs[n] = {"segment": segment, "state": state, "flag": flag, "compile_s": compile_s, "times": [],
                    "steps": cfg.seeds * cfg.eval_every, "spread": spread}
-    for _ in range(args.rounds):
+        out["rows"][str(n)] = {"devices": n, "devices_holding_agents": spread, "agents": cfg.seeds,
+                               "compile_s": compile_s, "compile_vs_1": compile_s / runs[1]["compile_s"]}
+        write()
+    for _ in range(rounds):
         for r in runs.values():
-            for _ in range(args.segments):
+            for _ in range(segments):
                 t = time.perf_counter()
                 r["state"], m = r["segment"](r["state"], r["flag"], None)
                 jax.block_until_ready(m)
                 r["times"].append(time.perf_counter() - t)
             r["finite"] = bool(np.all(np.isfinite(np.asarray(jax.device_get(m["q_loss"])))))
-
-    one = cfgs[1]
-    out = {"benchmark": "scale", "date": datetime.date.today().isoformat(), "device": jax.devices()[0].device_kind,
-           "platform": jax.devices()[0].platform, "devices_seen": available, "jax": jax.__version__,
-           "preset": args.preset, "agents_per_device": args.agents_per_device, "eval_every": one.eval_every,
-           "num_envs": one.num_envs, "updates_per_iter": one.updates_per_iter,
-           "timed_segments": args.segments * args.rounds, "rows": {}}
     base_rate = runs[1]["steps"] / float(np.median(runs[1]["times"]))
     for n, r in runs.items():
         med = float(np.median(r["times"]))
         rate = r["steps"] / med
-        out["rows"][str(n)] = {"devices": n, "devices_holding_agents": r["spread"], "agents": cfgs[n].seeds,
-                               "s_per_segment": med, "env_steps_per_s": rate,
-                               "vs_linear": rate / (n * base_rate), "compile_s": r["compile_s"],
-                               "compile_vs_1": r["compile_s"] / runs[1]["compile_s"], "finite": r["finite"]}
-    rows = [out["rows"][str(n)] for n in ns if n > 1]
+        out["rows"][str(n)].update(s_per_segment=med, env_steps_per_s=rate, vs_linear=rate / (n * base_rate),
+                                   finite=r["finite"])
+    rows = [r for key, r in out["rows"].items() if key != "1"]
     out["targets"] = {
         f"throughput >= {TARGET_THROUGHPUT} x N x one device": bool(rows) and all(
             r["vs_linear"] >= TARGET_THROUGHPUT for r in rows),
         f"compile <= {TARGET_COMPILE} x one device": bool(rows) and all(r["compile_vs_1"] <= TARGET_COMPILE for r in rows),
     }
-    if check is not None:
-        for n in runs:  # free the timed states before the check trains
-            runs[n]["state"] = None
-        results = {n: runner.run(cfg, progress=False) for n, cfg in check.items()}
-        top = max(check)
-        out["check"] = {"preset": args.check_preset, "seeds": check[top].seeds, "steps": check[top].steps,
-                        "devices": [1, top],
-                        **_largest_difference(results[1].rows, results[top].rows)}
-    return out
+    write()
+    return runs
