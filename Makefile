@@ -20,7 +20,7 @@ XLA_CACHE ?= $(RUNS)/.xla-cache
 TRAIN    := JAX_COMPILATION_CACHE_DIR=$(XLA_CACHE) JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=2 $(BIN)/nfsac train --quiet
 
 .PHONY: help install test test-fast demo toy figures bench bench-flows bench-update bench-gpu clean \
-        toy-grid mujoco mujoco-core brax-sac _preset sparse pybullet ablation table-mujoco table-sparse table-pybullet table-ablation tables curves
+        toy-grid mujoco mujoco-core brax-sac _preset sparse pybullet ablation table-mujoco table-sparse table-pybullet table-ablation tables table-gpu-archive curves
 
 help:
 	@echo "make install       create .venv and install nfsac-jax with [dev,bench,host,host-pybullet] (pinned, requirements.lock)"
@@ -40,6 +40,7 @@ help:
 	@echo "make pybullet TASK=pybullet_flagrun        Gaussian, radial, planar, IAF on a PyBullet analog (runs/pybullet/)"
 	@echo "make ablation TASK=hopper                  SAC-NF conditional vs average base (runs/ablation/)"
 	@echo "make table-mujoco (table-sparse, table-pybullet, table-ablation, tables)  tables from runs/"
+	@echo "make table-gpu-archive  docs/RESULTS.md's core GPU table rebuilt from the CSVs archived in docs/gpu-*/ ($(ARCHIVE)/, default runs-archive/)"
 	@echo "make curves        learning curves (mean over seeds, Savitzky-Golay window 7) of every task in runs/"
 	@echo "make bench-gpu     nfsac bench gpu: ours vs Brax SAC and rejax SAC on MJX hopper (needs a GPU)"
 	@echo "make clean         remove .venv and caches (runs/ is kept)"
@@ -153,6 +154,14 @@ table-mujoco table-sparse table-pybullet table-ablation: $(STAMP)
 	$(BIN)/nfsac table $(@:table-%=%) $(RUNS) --protocol $(PROTOCOL) --out $(RUNS)
 
 tables: table-mujoco table-sparse table-pybullet table-ablation
+
+# The core GPU table of docs/RESULTS.md from the per-run CSVs archived under docs/gpu-*/ (docs/core_table.py
+# names each cell's files); a fresh $(ARCHIVE)/ each time, outside runs/ so that `make table-mujoco`
+# never mixes these rebuilt folders with your own runs.
+ARCHIVE ?= runs-archive
+table-gpu-archive: $(STAMP)
+	rm -rf $(ARCHIVE)
+	$(BIN)/python docs/core_table.py $(ARCHIVE)
 
 curves: $(STAMP)
 	$(BIN)/nfsac figure all $(RUNS)

@@ -395,3 +395,34 @@ def test_kl_figure_draws_the_in_training_kl_where_it_was_computed(tmp_path, caps
     capsys.readouterr()
     assert main(["figure", "kl", off, "--out", str(tmp_path / "none")]) == 0
     assert "in-training KL" in capsys.readouterr().err and not os.path.exists(tmp_path / "none" / "kl_to_gaussian.png")
+
+
+def test_results_core_table_is_what_the_archived_runs_say(tmp_path):
+    # docs/core_table.py rebuilds every cell of RESULTS.md's core GPU table from the archived CSVs:
+    # the table in the docs must state the same best returns (mean +- std over seeds) cell by cell
+    import importlib.util
+    import re
+
+    docs = os.path.join(os.path.dirname(__file__), "..", "docs")
+    spec = importlib.util.spec_from_file_location("core_table", os.path.join(docs, "core_table.py"))
+    core_table = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(core_table)
+    assert core_table.main([str(tmp_path / "x")]) == 0
+    assert core_table.main([str(tmp_path / "x")]) == 2  # an existing OUT is refused, not overwritten
+    built = {}
+    for line in (tmp_path / "x" / "table_mujoco_gpu.md").read_text().splitlines()[2:]:
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        if len(cells) > 4:
+            built[cells[0]] = (cells[1], cells[2], cells[4])  # SAC, SAC-NF, Brax SAC
+    number = lambda cell: re.match(r"(\d+)(?: \+- (\d+))?", cell.replace("*", "").replace(",", "")).groups()  # noqa: E731
+    lines = open(os.path.join(docs, "RESULTS.md")).read().splitlines()
+    head = next(i for i, line in enumerate(lines) if line.startswith("| task | ours SAC | ours SAC-NF"))
+    stated = {}
+    for line in lines[head + 2:]:
+        if not line.startswith("|"):
+            break
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        stated[cells[0]] = cells[1:4]
+    assert set(stated) == {"hopper", "walker2d", "halfcheetah", "ant"}
+    for task, cells in stated.items():
+        assert [number(c) for c in cells] == [number(c) for c in built[task]], (task, cells, built[task])
