@@ -4,9 +4,10 @@ archived under docs/gpu-*/, so that a reader can check every cell against the ru
     python docs/core_table.py OUT        (make table-gpu-archive: OUT = runs-archive)
 
 CELLS below names the archived CSV of each cell (several for Brax's SAC, whose seeds ran as
-separate processes). This writes OUT/parts/ (docs/rebuild_runs.py on every CSV), OUT/table/ (one run
-folder per cell; Brax's seeds merged as `nfsac brax-sac --merge` merges them) and prints the table
-as `nfsac table mujoco OUT/table --protocol gpu` does (also written to OUT/table_mujoco_gpu.md/.csv).
+separate processes). This writes OUT/table/ (one run folder per cell,
+by docs/rebuild_runs.py; Brax's seeds rebuilt in OUT/parts/ and merged as `nfsac brax-sac --merge`
+merges them), then runs `nfsac table mujoco OUT/table --protocol gpu --out OUT` (the table printed and
+written to OUT/table_mujoco.md/.csv).
 Not part of the library; tests/test_tables.py checks that the table in docs/RESULTS.md says what
 this prints. An OUT folder that exists exits with a one-line error and code 2 (nothing overwritten).
 """
@@ -14,7 +15,6 @@ from __future__ import annotations
 
 import importlib.util
 import os
-import shutil
 import sys
 
 DOCS = os.path.dirname(os.path.abspath(__file__))
@@ -47,27 +47,21 @@ def _rebuild_runs():
     return module
 
 
-def build(out: str) -> str:
-    """Rebuild every cell's run folder under `out` (a new folder) and return the table's Markdown."""
+def build(out: str) -> None:
+    """Rebuild every cell's run folder under `out` (a new folder): a cell of one CSV named as the cell
+    straight into OUT/table/; Brax's seeds (`-sN` parts, one or more) into OUT/parts/, merged into
+    OUT/table/ under the cell's name."""
     from nfsac_jax.peers.brax_sac import merge
-    from nfsac_jax.tables import build as build_table
 
     rebuild = _rebuild_runs().rebuild
     parts, table = os.path.join(out, "parts"), os.path.join(out, "table")
     os.makedirs(parts)
     os.makedirs(table)
     for cell, csvs in CELLS.items():
-        folders = [rebuild(parts, os.path.join(DOCS, c)) for c in csvs]
-        if len(folders) == 1:
-            shutil.copytree(folders[0], os.path.join(table, cell))
+        if csvs == [csvs[0].rsplit("/", 1)[0] + f"/{cell}.csv"]:  # one run, archived under the cell's name
+            rebuild(table, os.path.join(DOCS, csvs[0]))
         else:
-            merge(os.path.join(table, cell), folders)
-    md, csv, _ = build_table("mujoco", [table], protocol="gpu")
-    with open(os.path.join(out, "table_mujoco_gpu.md"), "w") as f:
-        f.write(md)
-    with open(os.path.join(out, "table_mujoco_gpu.csv"), "w") as f:
-        f.write(csv)
-    return md
+            merge(os.path.join(table, cell), [rebuild(parts, os.path.join(DOCS, c)) for c in csvs])
 
 
 def main(argv) -> int:
@@ -82,8 +76,10 @@ def main(argv) -> int:
     if missing:
         print(f"CELLS: archived files missing under docs/: {', '.join(missing)}", file=sys.stderr)
         return 2
-    print(build(out))
-    return 0
+    from nfsac_jax.cli import main as nfsac
+
+    build(out)
+    return nfsac(["table", "mujoco", os.path.join(out, "table"), "--protocol", "gpu", "--out", out])
 
 
 if __name__ == "__main__":

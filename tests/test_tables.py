@@ -410,7 +410,7 @@ def test_results_core_table_is_what_the_archived_runs_say(tmp_path):
     assert core_table.main([str(tmp_path / "x")]) == 0
     assert core_table.main([str(tmp_path / "x")]) == 2  # an existing OUT is refused, not overwritten
     built = {}
-    for line in (tmp_path / "x" / "table_mujoco_gpu.md").read_text().splitlines()[2:]:
+    for line in (tmp_path / "x" / "table_mujoco.md").read_text().splitlines()[2:]:
         cells = [c.strip() for c in line.strip("|").split("|")]
         if len(cells) > 4:
             built[cells[0]] = (cells[1], cells[2], cells[4])  # SAC, SAC-NF, Brax SAC

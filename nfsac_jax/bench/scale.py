@@ -43,7 +43,7 @@ def _device_counts(text: str | None, available: int) -> list[int]:
     from nfsac_jax.config import ConfigError
 
     if text is None:
-        ns = [1 << k for k in range(available.bit_length()) if 1 << k <= available]
+        ns = [1 << k for k in range(available.bit_length())]  # the powers of 2 up to `available`
         return ns + ([available] if available not in ns else [])
     ns = sorted(set(counts("devices", text)))
     if not ns or ns[-1] > available:
