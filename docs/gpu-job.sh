@@ -69,7 +69,12 @@
 #                 on the 2-core CPU: a second walker2d seed at --steps 20480 added no cache entry and
 #                 took 117 s against the first's 180 s), so each seed as its own process costs no recompile.
 #                 One H100, 2026-12-24: walker2d seed 2 582 s, halfcheetah seed 0 ~620 s from process start.
-#                 A 5-seed cell too long for one session (humanoid_rllab, 3M steps) runs as parts, one
+#                 Humanoid cost runs (issue 18; one H100, 2026-12-24, TF32): SEQ="train --quiet --preset
+#                 humanoid-sac-gpu --steps 30720 --out /tmp/runs/cost/humanoid-sac-gpu.cost-30k" and the
+#                 same for humanoid_rllab-sacnf-gpu: 101 s and 91 s from process start, both in one
+#                 `seq 340` (219 s held); 3.5-3.6 s per 10,240 steps of 5 seeds after a ~45 s first segment.
+#                 At that cost a 5-seed 3M humanoid_rllab run (~18.5 min) fits one session started at the
+#                 first call (`seq 570`, then `monitor` calls); otherwise a cell runs as parts, one
 #                 per session, e.g. SEQ="train --quiet --preset humanoid_rllab-sacnf-gpu --seeds 2
 #                 --first-seed 0 --out /tmp/runs/parts/humanoid_rllab-sacnf-gpu-s01" (then -s23 with
 #                 --first-seed 2, -s4 with --seeds 1 --first-seed 4); here, once all are back:
