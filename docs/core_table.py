@@ -58,7 +58,7 @@ def build(out: str) -> None:
     os.makedirs(parts)
     os.makedirs(table)
     for cell, csvs in CELLS.items():
-        if csvs == [csvs[0].rsplit("/", 1)[0] + f"/{cell}.csv"]:  # one run, archived under the cell's name
+        if len(csvs) == 1 and os.path.basename(csvs[0]) == f"{cell}.csv":  # one run, archived under the cell's name
             rebuild(table, os.path.join(DOCS, csvs[0]))
         else:
             merge(os.path.join(table, cell), [rebuild(parts, os.path.join(DOCS, c)) for c in csvs])

@@ -171,6 +171,7 @@ def _time(cfgs: dict, segments: int, rounds: int, out: dict, write) -> dict:
     """Compile, warm and time the programs of `cfgs` (device count -> config), the device counts
     interleaved; fills out["rows"] and out["targets"], calling `write` after the compiles and at the end."""
     from nfsac_jax import runner, sweep as sweep_lib
+    from nfsac_jax.bench import time_interleaved
 
     runs = {}
     for n, cfg in cfgs.items():
@@ -191,14 +192,13 @@ def _time(cfgs: dict, segments: int, rounds: int, out: dict, write) -> dict:
         out["rows"][str(n)] = {"devices": n, "devices_holding_agents": spread, "agents": cfg.seeds,
                                "compile_s": compile_s, "compile_vs_1": compile_s / runs[1]["compile_s"]}
         write()
-    for _ in range(rounds):
-        for r in runs.values():
-            for _ in range(segments):
-                t = time.perf_counter()
-                r["state"], m = r["segment"](r["state"], r["flag"], None)
-                jax.block_until_ready(m)
-                r["times"].append(time.perf_counter() - t)
-            r["finite"] = bool(np.all(np.isfinite(np.asarray(jax.device_get(m["q_loss"])))))
+    def step(r):
+        r["state"], m = r["segment"](r["state"], r["flag"], None)
+        return m
+
+    time_interleaved(runs, rounds, segments, step)
+    for r in runs.values():
+        r["finite"] = bool(np.all(np.isfinite(np.asarray(jax.device_get(r["last"]["q_loss"])))))
     base_rate = runs[1]["steps"] / float(np.median(runs[1]["times"]))
     for n, r in runs.items():
         med = float(np.median(r["times"]))

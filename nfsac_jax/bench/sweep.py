@@ -22,6 +22,7 @@ PROGRAMS = ("seeds_const", "seeds", "sweep")
 
 def run(argv: list[str]) -> dict:
     from nfsac_jax import sweep as sweep_lib
+    from nfsac_jax.bench import time_interleaved
     from nfsac_jax.config import ConfigError, resolve, validate
     from nfsac_jax.trainer import Program
 
@@ -61,13 +62,11 @@ def run(argv: list[str]) -> dict:
 
     specs = {"seeds_const": (plain, False), "seeds": (plain, True), "sweep": (swept, True)}
     runs = {name: build(*specs[name]) for name in programs}
-    for _ in range(args.rounds):
-        for r in runs.values():
-            for _ in range(args.segments):
-                t = time.perf_counter()
-                r["state"], m = r["seg"](r["state"], False, r["hp"])
-                jax.block_until_ready(m)
-                r["times"].append(time.perf_counter() - t)
+    def step(r):
+        r["state"], m = r["seg"](r["state"], False, r["hp"])
+        return m
+
+    time_interleaved(runs, args.rounds, args.segments, step)
     out = {"preset": args.preset, "agents": args.agents, "alphas": alphas, "eval_every": args.eval_every,
            "num_envs": plain.num_envs, "updates_per_iter": plain.updates_per_iter,
            "timed_segments": args.segments * args.rounds, "devices": str(jax.devices()[0].platform), "rows": {}}
