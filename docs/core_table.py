@@ -1,5 +1,6 @@
 """The core table of docs/RESULTS.md ("MuJoCo at the `gpu` protocol"), rebuilt from the per-run files
-archived under docs/gpu-*/, so that a reader can check every cell against the runs' own rows.
+archived under docs/gpu-*/, so that a reader can check every cell against the runs' own rows; and
+the humanoid rows of the same `nfsac table mujoco` (the rest of the paper) as their runs come back.
 
     python docs/core_table.py OUT        (make table-gpu-archive: OUT = runs-archive)
 
@@ -32,11 +33,14 @@ CELLS = {
                               "gpu-2026-12-24e/walker2d-brax_sac-gpu-s2.csv"],
     "halfcheetah-sac-gpu": ["gpu-2026-12-22b/halfcheetah-sac-gpu.csv"],
     "halfcheetah-sacnf-gpu": ["gpu-2026-12-22b/halfcheetah-sacnf-gpu.csv"],
-    "halfcheetah-brax_sac-gpu": ["gpu-2026-12-24e/halfcheetah-brax_sac-gpu-s0.csv"],
+    "halfcheetah-brax_sac-gpu": ["gpu-2026-12-24e/halfcheetah-brax_sac-gpu-s0.csv",
+                                 "gpu-2026-12-24g/halfcheetah-brax_sac-gpu-s1.csv"],
     "ant-sac-gpu": ["gpu-2026-12-22c/ant-sac-gpu.csv"],
     "ant-sacnf-gpu": ["gpu-2026-12-22c/ant-sacnf-gpu.csv"],
     "ant-brax_sac-gpu": ["gpu-2026-12-22c/ant-brax_sac-gpu-s0.csv", "gpu-2026-12-22d/ant-brax_sac-gpu-s1.csv",
                          "gpu-2026-12-22d/ant-brax_sac-gpu-s2.csv"],
+    # the rest of the paper's mujoco table (issue 18): stopped by the device budget one segment short of 1M
+    "humanoid-sac-gpu": ["gpu-2026-12-24g/humanoid-sac-gpu.partial-993k.csv"],
 }
 
 
@@ -58,7 +62,8 @@ def build(out: str) -> None:
     os.makedirs(parts)
     os.makedirs(table)
     for cell, csvs in CELLS.items():
-        if len(csvs) == 1 and os.path.basename(csvs[0]) == f"{cell}.csv":  # one run, archived under the cell's name
+        name = os.path.basename(csvs[0])[: -len(".csv")].partition(".partial-")[0]
+        if len(csvs) == 1 and name == cell:  # one run (or a run stopped early), archived under the cell's name
             rebuild(table, os.path.join(DOCS, csvs[0]))
         else:
             merge(os.path.join(table, cell), [rebuild(parts, os.path.join(DOCS, c)) for c in csvs])

@@ -68,12 +68,17 @@
 #                 Later seeds load Brax's programs from the persistent cache the seq lines set (checked
 #                 on the 2-core CPU: a second walker2d seed at --steps 20480 added no cache entry and
 #                 took 117 s against the first's 180 s), so each seed as its own process costs no recompile.
-#                 One H100, 2026-12-24: walker2d seed 2 582 s, halfcheetah seed 0 ~620 s from process start.
+#                 One H100, 2026-12-24: walker2d seed 2 582 s, halfcheetah seed 0 ~620 s from process start;
+#                 one H200, 2026-12-24: halfcheetah seed 1 634 s (then `CUT=1 bash job.sh cut 480` ends
+#                 the queue when the budget cannot finish seed 2).
 #                 Humanoid cost runs (issue 18; one H100, 2026-12-24, TF32): SEQ="train --quiet --preset
 #                 humanoid-sac-gpu --steps 30720 --out /tmp/runs/cost/humanoid-sac-gpu.cost-30k" and the
 #                 same for humanoid_rllab-sacnf-gpu: 101 s and 91 s from process start, both in one
 #                 `seq 340` (219 s held); 3.5-3.6 s per 10,240 steps of 5 seeds after a ~45 s first segment.
-#                 At that cost a 5-seed 3M humanoid_rllab run (~18.5 min) fits one session started at the
+#                 The full humanoid-sac-gpu run (one H200, 2026-12-24): 505 s of its own wall time to
+#                 993k steps, ~4.4 s per 10,240 steps late in the run (longer episodes, longer
+#                 evaluations): ~9.5 min per 5-seed 1M humanoid run from process start.
+#                 At the cost-run figure a 5-seed 3M humanoid_rllab run (~18.5 min) fits one session started at the
 #                 first call (`seq 570`, then `monitor` calls); otherwise a cell runs as parts, one
 #                 per session, e.g. SEQ="train --quiet --preset humanoid_rllab-sacnf-gpu --seeds 2
 #                 --first-seed 0 --out /tmp/runs/parts/humanoid_rllab-sacnf-gpu-s01" (then -s23 with
@@ -88,6 +93,9 @@
 #                 per-leaf layouts were measured side by side on 2026-12-22 (docs/BENCHMARKS.md). (XLA's command buffers on/off
 #                 was measured 2026-12-21, no difference: docs/BENCHMARKS.md.)
 #   monitor SECS  report progress until SECS are nearly used or the queue is done, pack results into $OUT
+#   cut SECS      wait (at most SECS) until line $CUT of the `seq` queue has ended, then end the queue
+#                 and the line it started next, report and pack; e.g. CUT=1 when the budget left cannot
+#                 finish line 2 (a Brax seed cannot resume), so the next call can run something shorter
 #   stop          end the runs whose command lines hold $STOP (e.g. STOP="--task hopper"), then report;
 #                 on a warm machine, before `monitor`. (A plain `pkill -f "task hopper"` in the call's
 #                 command matches that command's own shell and ends the call.)
@@ -197,6 +205,13 @@ case $mode in
     fi
     pack ;;
   monitor) monitor ;;
+  cut)
+    [ -n "$CUT" ] || { echo "job.sh cut: set CUT to the number of the seq line to wait for, e.g. CUT=1" >&2; exit 2; }
+    while [ $(left) -gt 20 ] && ! grep -q " rc [0-9]* for $CUT\$" $L/seq.log; do sleep 5; done
+    if grep " rc [0-9]* for $CUT\$" $L/seq.log; then
+      kill $(cat $L/seq.pid) 2>/dev/null; pkill -f "python3 -m nfsac_jax"; sleep 3; echo "queue stopped after line $CUT"
+    else echo "line $CUT still running after ${secs}s; the queue goes on"; fi
+    cat $L/seq.log; progress; pack ;;
   stop)
     [ -n "$STOP" ] || { echo "job.sh stop: set STOP to words of the runs' command lines, e.g. STOP='--task hopper'" >&2; exit 2; }
     pgrep -af "python3 -m nfsac_jax .*$STOP" | cut -c1-160; pkill -f "python3 -m nfsac_jax .*$STOP"; sleep 3; progress ;;
@@ -222,5 +237,5 @@ case $mode in
     timeout $(( secs - 20 )) python3 -m nfsac_jax bench scale --preset hopper-sac-gpu --agents-per-device 64 $what \
       ${SCALE_DEVICES:+--devices $SCALE_DEVICES} $SCALE_ARGS > /dev/null 2> $L/$mode.log
     echo "rc $?"; cat $R/bench-scale/*.json; tail -5 $L/$mode.log; pack ;;
-  *) echo "job.sh: unknown mode $mode; allowed: train one par seq host monitor stop cmdbuf bench64 parts64 sweep64 scale scalecheck" >&2; exit 2 ;;
+  *) echo "job.sh: unknown mode $mode; allowed: train one par seq host monitor cut stop cmdbuf bench64 parts64 sweep64 scale scalecheck" >&2; exit 2 ;;
 esac
