@@ -57,13 +57,13 @@ def build(out: str) -> None:
     OUT/table/ under the cell's name."""
     from nfsac_jax.peers.brax_sac import merge
 
-    rebuild = _rebuild_runs().rebuild
+    rebuild_runs = _rebuild_runs()
+    rebuild = rebuild_runs.rebuild
     parts, table = os.path.join(out, "parts"), os.path.join(out, "table")
     os.makedirs(parts)
     os.makedirs(table)
     for cell, csvs in CELLS.items():
-        name = os.path.basename(csvs[0])[: -len(".csv")].partition(".partial-")[0]
-        if len(csvs) == 1 and name == cell:  # one run (or a run stopped early), archived under the cell's name
+        if len(csvs) == 1 and rebuild_runs.archived_name(csvs[0])[0] == cell:  # one run (or one stopped early) under the cell's name
             rebuild(table, os.path.join(DOCS, csvs[0]))
         else:
             merge(os.path.join(table, cell), [rebuild(parts, os.path.join(DOCS, c)) for c in csvs])

@@ -144,6 +144,9 @@ queue_running() {
   pgrep -f "make mujoco-cor[e]" >/dev/null || pgrep -f "python3 -m nfsac_jax (train|brax-sac)" >/dev/null ||
     { [ -f $L/seq.pid ] && kill -0 $(cat $L/seq.pid) 2>/dev/null; }
 }
+end_runs() {  # the trainers whose command lines hold $1 (all of them for "")
+  pgrep -af "python3 -m nfsac_jax .*$1" | cut -c1-160; pkill -f "python3 -m nfsac_jax .*$1"; sleep 3
+}
 monitor() {
   while [ $(left) -gt 40 ]; do
     sleep 30; echo "--- $(date +%T) left $(left)s"; progress
@@ -209,12 +212,12 @@ case $mode in
     [ -n "$CUT" ] || { echo "job.sh cut: set CUT to the number of the seq line to wait for, e.g. CUT=1" >&2; exit 2; }
     while [ $(left) -gt 20 ] && ! grep -q " rc [0-9]* for $CUT\$" $L/seq.log; do sleep 5; done
     if grep " rc [0-9]* for $CUT\$" $L/seq.log; then
-      kill $(cat $L/seq.pid) 2>/dev/null; pkill -f "python3 -m nfsac_jax"; sleep 3; echo "queue stopped after line $CUT"
+      kill $(cat $L/seq.pid) 2>/dev/null; end_runs ""; echo "queue stopped after line $CUT"
     else echo "line $CUT still running after ${secs}s; the queue goes on"; fi
     cat $L/seq.log; progress; pack ;;
   stop)
     [ -n "$STOP" ] || { echo "job.sh stop: set STOP to words of the runs' command lines, e.g. STOP='--task hopper'" >&2; exit 2; }
-    pgrep -af "python3 -m nfsac_jax .*$STOP" | cut -c1-160; pkill -f "python3 -m nfsac_jax .*$STOP"; sleep 3; progress ;;
+    end_runs "$STOP"; progress ;;
   cmdbuf) cmdbuf; pack ;;
   bench64)
     timeout $(( secs - 20 )) python3 -m nfsac_jax bench gpu --env-counts "" --skip-parts --seeds 64 --nf-seeds 64 \

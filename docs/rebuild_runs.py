@@ -29,19 +29,26 @@ import shutil
 import sys
 
 
-def _preset_of(out: str, csv_path: str) -> tuple[str, str, bool]:
-    """(preset, folder to write, whether the CSV is a partial run's); FileExistsError if the folder
-    exists, ConfigError (a ValueError) if the preset is unknown or its archived config unreadable."""
+def archived_name(csv_path: str) -> tuple[str, bool]:
+    """(the run's name, whether the CSV is a partial run's) of an archived `{preset}.csv` or
+    `{preset}.partial-{N}k.csv`; ValueError for a partial name without its thousands of steps."""
     preset = os.path.basename(csv_path)[: -len(".csv")]
     preset, partial, steps = preset.partition(".partial-")
     if partial and not (steps.endswith("k") and steps[:-1].isdigit()):
         raise ValueError(f"ARCHIVED: {csv_path!r}: a partial run is named {{preset}}.partial-{{N}}k.csv, "
                          f"N its thousands of steps")
+    return preset, bool(partial)
+
+
+def _preset_of(out: str, csv_path: str) -> tuple[str, str, bool]:
+    """(preset, folder to write, whether the CSV is a partial run's); FileExistsError if the folder
+    exists, ConfigError (a ValueError) if the preset is unknown or its archived config unreadable."""
+    preset, partial = archived_name(csv_path)
     folder = os.path.join(out, preset)
     if os.path.exists(folder):
         raise FileExistsError(f"out: {folder} exists; give an OUT folder without it")
     _run_config(csv_path, preset)
-    return preset, folder, bool(partial)
+    return preset, folder, partial
 
 
 def _run_config(csv_path: str, preset: str):

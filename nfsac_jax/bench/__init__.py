@@ -33,7 +33,8 @@ def counts(field: str, text: str, minimum: int = 1) -> list[int]:
 def time_interleaved(runs: dict, rounds: int, segments: int, step) -> None:
     """Time `segments` calls of `step(r)` (one compiled segment; returns its metrics) per entry `r`
     of `runs`, the entries interleaved over `rounds` (so a shared machine's drift falls on all of
-    them alike); appends each call's seconds to r["times"] and keeps its last metrics in r["last"]."""
+    them alike); appends each call's seconds to r["times"] (a list each entry starts with) and keeps
+    its last metrics in r["last"]."""
     import time
 
     import jax
@@ -43,7 +44,7 @@ def time_interleaved(runs: dict, rounds: int, segments: int, step) -> None:
             for _ in range(segments):
                 t = time.perf_counter()
                 r["last"] = jax.block_until_ready(step(r))
-                r.setdefault("times", []).append(time.perf_counter() - t)
+                r["times"].append(time.perf_counter() - t)
 
 
 def main(argv: list[str] | None = None) -> int:
