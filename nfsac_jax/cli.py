@@ -46,7 +46,7 @@ _TRAIN_FLAGS = [
     ("--lr-v", "lr_v", float, "V learning rate"),
     ("--lr-theta", "lr_theta", float, "base policy learning rate"),
     ("--lr-phi", "lr_phi", float, "flow layers learning rate"),
-    ("--lr-alpha", "lr_alpha", float, "temperature learning rate (with --autotune)"),
+    ("--lr-alpha", "lr_alpha", float, "temperature learning rate (with --autotune; 0 holds alpha at its initial value)"),
     ("--flow-weight-decay", "flow_weight_decay", float, "L2 weight decay on flow parameters only"),
     ("--alpha", "alpha", float, "entropy temperature (initial value with --autotune)"),
     ("--target-entropy", "target_entropy", float, "target entropy for --autotune (default -|A|)"),

@@ -61,7 +61,7 @@ class Config:
     lr_v: Optional[float] = None
     lr_theta: Optional[float] = None     # base policy (embedding, mean, scale)
     lr_phi: Optional[float] = None       # flow layers
-    lr_alpha: Optional[float] = None     # temperature (autotune only)
+    lr_alpha: Optional[float] = None     # temperature (autotune only; 0 holds alpha at its initial value)
     flow_weight_decay: float = 0.0       # L2 on flow parameters only ("reg_nf" in the public code)
     alpha: float = 0.05                  # fixed temperature (initial value when autotune)
     autotune: bool = False               # learn alpha towards target entropy
@@ -328,7 +328,9 @@ def validate(cfg: Config) -> Config:
     for name in ("lr", "lr_q", "lr_v", "lr_theta", "lr_phi", "lr_alpha"):
         value = getattr(cfg, name)
         if value is not None:
-            _positive_float(name, value)
+            # lr_alpha 0 holds an autotuned alpha at its initial value: the fixed-temperature control
+            # of an autotune sweep (`--autotune --sweep lr_alpha=0,3e-4`), in the same program
+            _positive_float(name, value, allow_zero=name == "lr_alpha")
     _positive_float("alpha", cfg.alpha, allow_zero=not cfg.autotune)
     _positive_float("flow_weight_decay", cfg.flow_weight_decay, allow_zero=True)
     _positive_float("reward_scale", cfg.reward_scale)

@@ -97,6 +97,23 @@ def test_each_sweep_point_is_the_plain_run_with_that_value(pure):
     np.testing.assert_allclose(swept["alpha"][:, -1], np.repeat(np.float32(ALPHAS), 2))
 
 
+def test_lr_alpha_zero_holds_the_autotuned_temperature():
+    # the fixed-temperature control of an autotune sweep: lr_alpha 0 leaves log_alpha where it
+    # started (Adam's step times 0), while the learned setting beside it moves
+    scfg = tiny(alpha=0.05, autotune=True, sweep={"lr_alpha": [0.0, 0.03]})
+    strain = make_train(scfg)
+    _, m = jax.device_get(jax.jit(jax.vmap(strain))(sweep.agent_keys(scfg), sweep.agent_hparams(strain.program)))
+    held, learned = m["alpha"][:2], m["alpha"][2:]
+    assert np.all(held == held[:, :1])  # not a bit moved over the run
+    np.testing.assert_allclose(held, 0.05, rtol=1e-6)  # exp(log(0.05)): a few ulp from 0.05
+    assert np.all(np.abs(learned[:, -1] / 0.05 - 1) > 0.01), learned
+    assert np.all(m["nonfinite"] == -1)
+    with pytest.raises(ConfigError, match="lr_alpha: must be a finite number >= 0"):
+        validate(tiny(autotune=True, lr_alpha=-1e-4))
+    with pytest.raises(ConfigError, match="lr_q: must be a finite number > 0"):
+        validate(tiny(lr_q=0.0))  # only the temperature's rate may be 0
+
+
 def _rows(out):
     with open(os.path.join(out, "metrics.csv")) as f:
         return list(csv.DictReader(f))
