@@ -144,24 +144,29 @@ def test_deferred_evaluation_is_brax_evaluators_on_mjx_hopper():
     from brax.training.acme import running_statistics, specs
     from brax.training.agents.sac import networks as sac_networks
 
+    import envs
+
     brax_sac.patch_jax()
-    env = brax_sac.brax_env("hopper")
-    eval_env = brax_envs.training.wrap(env, episode_length=40, action_repeat=1)
-    nets = sac_networks.make_sac_networks(env.observation_size, env.action_size)
+    task = envs.make_task("hopper")
+    # the sizes from our task: Brax's env.observation_size steps an eager reset (~27 s on the CPU)
+    obs_size, act_size = task.observation_size, task.action_size
+    eval_env = brax_envs.training.wrap(task.unwrapped.env, episode_length=40, action_repeat=1)
+    nets = sac_networks.make_sac_networks(obs_size, act_size)
     policy_fn = functools.partial(sac_networks.make_inference_fn(nets), deterministic=True)
-    norm = running_statistics.init_state(specs.Array((env.observation_size,), jax.numpy.float32))
-    params = [(norm, nets.policy_network.init(k)) for k in jax.random.split(jax.random.PRNGKey(3), 3)]
+    norm = running_statistics.init_state(specs.Array((obs_size,), jax.numpy.float32))
+    params = [(norm, nets.policy_network.init(k)) for k in jax.random.split(jax.random.PRNGKey(3), 4)]
     args = (eval_env, policy_fn, 2, 40, 1, jax.random.PRNGKey(7))
 
-    inline = _evaluations(acting.Evaluator(*args), params)
+    inline = _evaluations(acting.Evaluator(*args), params)  # Brax's evaluator: one compile, 4 runs
     deferred = brax_sac.DeferredEvaluator(*args)
-    assert _evaluations(deferred, params) == [{"training/alpha": 1.0}] * 3  # nothing run yet
-    after = deferred.evaluate()
+    assert _evaluations(deferred, params[:3]) == [{"training/alpha": 1.0}] * 3  # nothing run yet
+    after = deferred.evaluate()  # all 3 in one call (as `nfsac brax-sac` does)
     for name in ("eval/episode_reward", "eval/episode_reward_std", "eval/avg_episode_length"):
-        assert [a[name] for a in after] == pytest.approx([b[name] for b in inline], rel=1e-5, abs=1e-4), name
+        assert [a[name] for a in after] == pytest.approx([b[name] for b in inline[:3]], rel=1e-5, abs=1e-4), name
     returns = [b["eval/episode_reward"] for b in inline]
-    assert len(set(returns)) == 3 and all(r > 0 for r in returns)  # three policies, three returns
-    # in chunks (padded to one compiled shape), the same
+    assert len(set(returns)) == 4 and all(r > 0 for r in returns)  # four policies, four returns
+    # in chunks of 3, the last padded to the same compiled shape (the program above, from JAX's
+    # cache): the same
     again = brax_sac.DeferredEvaluator(*args)
     _evaluations(again, params)
-    assert [a["eval/episode_reward"] for a in again.evaluate(chunk=2)] == pytest.approx(returns, rel=1e-5)
+    assert [a["eval/episode_reward"] for a in again.evaluate(chunk=3)] == pytest.approx(returns, rel=1e-5)
