@@ -147,10 +147,12 @@ def test_deferred_evaluation_is_brax_evaluators_on_mjx_hopper():
     import envs
 
     brax_sac.patch_jax()
+    env = brax_sac.brax_env("hopper")
+    # the sizes from our task's shape cache: Brax's env.observation_size steps an eager reset (~27 s
+    # on the CPU)
     task = envs.make_task("hopper")
-    # the sizes from our task: Brax's env.observation_size steps an eager reset (~27 s on the CPU)
     obs_size, act_size = task.observation_size, task.action_size
-    eval_env = brax_envs.training.wrap(task.unwrapped.env, episode_length=40, action_repeat=1)
+    eval_env = brax_envs.training.wrap(env, episode_length=40, action_repeat=1)
     nets = sac_networks.make_sac_networks(obs_size, act_size)
     policy_fn = functools.partial(sac_networks.make_inference_fn(nets), deterministic=True)
     norm = running_statistics.init_state(specs.Array((obs_size,), jax.numpy.float32))
