@@ -40,8 +40,9 @@ CELLS = {
     "ant-sacnf-gpu": ["gpu-2026-12-22c/ant-sacnf-gpu.csv"],
     "ant-brax_sac-gpu": ["gpu-2026-12-22c/ant-brax_sac-gpu-s0.csv", "gpu-2026-12-22d/ant-brax_sac-gpu-s1.csv",
                          "gpu-2026-12-22d/ant-brax_sac-gpu-s2.csv"],
-    # the rest of the paper's mujoco table (issue 18): stopped by the device budget one segment short of 1M
+    # the rest of the paper's mujoco table (issue 18); SAC stopped by the device budget one segment short of 1M
     "humanoid-sac-gpu": ["gpu-2026-12-24g/humanoid-sac-gpu.partial-993k.csv"],
+    "humanoid-sacnf-gpu": ["gpu-2026-12-25/humanoid-sacnf-gpu.csv"],
 }
 
 
