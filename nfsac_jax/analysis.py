@@ -436,13 +436,18 @@ def shape_moments(x: Any, bias: bool = True) -> dict:
 def kl_to_standard_normal(samples: Any, log_probs: Any, eps: float = 1e-6) -> jax.Array:
     """Monte-Carlo KL(pi' || N(0, I)) of the standardised policy, per state.
 
-    samples: [..., n, d] actions a ~ pi(.|s) ([n]: one dimension); log_probs: [..., n] exact log pi(a|s).
-    Each state's samples are standardised with their sample moments, a' = (a - mean) / std
+    samples: [..., n, d] actions a ~ pi(.|s), n >= 2 ([n]: one dimension); log_probs: [..., n] exact
+    log pi(a|s). Each state's samples are standardised with their sample moments, a' = (a - mean) / std
     (per dimension, std with 1/n, floored at ``eps``); the density of a' is
     log pi'(a') = log pi(a) + sum_j log std_j, and
-      KL = mean_n [log pi'(a') - log N(a'; 0, I)]                        -> [...]
-    (>= 0 in expectation; 0 iff pi is Gaussian with a diagonal covariance). Since the a' have unit
-    sample variance this equals H(N(0, diag std^2)) - H_MC(pi).
+      KL = mean_n [log pi'(a') - log N(a'; 0, I)] + d c(n)               -> [...]
+    Since the a' have unit sample variance the plug-in term equals H(N(0, diag std^2)) - H_MC(pi),
+    whose Gaussian entropy is biased low at finite n: for Gaussian samples n std_j^2 / sigma_j^2 is
+    chi-squared with n - 1 degrees of freedom, so E[log std_j] = log sigma_j - c(n) with
+    c(n) = (log(n / 2) - digamma((n - 1) / 2)) / 2 (~1/n; 0.0020 at n = 500, so without it a Gaussian
+    policy of 8 action dimensions read -0.016). Adding d c(n) makes the estimate exactly unbiased for
+    a Gaussian with a diagonal covariance (expectation 0, whatever its mean and scales), > 0 in
+    expectation for a policy that is not one (up to the same O(1/n) error in the moments' entropy).
     """
     a, one_d = _sample(samples, "samples")
     _checks.check_numeric(log_probs, "log_probs")
@@ -455,14 +460,29 @@ def kl_to_standard_normal(samples: Any, log_probs: Any, eps: float = 1e-6) -> ja
         _checks.check_number(eps, "eps", "a number > 0")
         if not eps > 0:
             raise ValueError(f"eps: expected a number > 0, got {eps!r}")
-    d = a.shape[-1]
+    n, d = a.shape[-2], a.shape[-1]
+    if n < 2:
+        raise ValueError(f"samples: expected n >= 2 samples per state (each state's samples are standardised "
+                         f"by their variance), got shape {tuple(a.shape[:-1]) if one_d else tuple(a.shape)}")
     mean = jnp.mean(a, axis=-2, keepdims=True)
     std = jnp.sqrt(jnp.mean((a - mean) ** 2, axis=-2, keepdims=True))
     std = jnp.maximum(std, eps)
     z = (a - mean) / std
     log_pi_std = lp + jnp.sum(jnp.log(std), axis=-1)
     log_normal = -0.5 * jnp.sum(z * z, axis=-1) - 0.5 * d * math.log(2.0 * math.pi)
-    return jnp.mean(log_pi_std - log_normal, axis=-1)
+    return jnp.mean(log_pi_std - log_normal, axis=-1) + d * _log_std_bias(n)
+
+
+def _log_std_bias(n: int) -> float:
+    """c(n) = log sigma - E[log std] of n >= 2 Gaussian samples (std with 1/n): (log(n/2) - digamma((n-1)/2)) / 2.
+    In Python floats, as n is a static shape (a jnp digamma would be staged under jit)."""
+    x, psi = (n - 1) / 2.0, 0.0
+    while x < 10.0:  # digamma(x) = digamma(x + 1) - 1/x, then its asymptotic series (error < 1e-10 at x >= 10)
+        psi -= 1.0 / x
+        x += 1.0
+    x2 = 1.0 / (x * x)
+    psi += math.log(x) - 0.5 / x - x2 * (1.0 / 12 - x2 * (1.0 / 120 - x2 / 252))
+    return 0.5 * (math.log(n / 2.0) - psi)
 
 
 def mean_kl_to_standard_normal(samples: Any, log_probs: Any, eps: float = 1e-6) -> jax.Array:
@@ -527,9 +547,10 @@ def policy_shape_report(sample_fn: Callable[[Any, jax.Array, int], tuple], state
                          f"{[list(np.shape(leaf)) for leaf in leaves][:4]}")
     n_total = int(np.shape(leaves[0])[0])
     _checks.check_key(key)
-    sizes = {name: _checks.check_int(v, name, 1) for name, v in (
-        ("n_gap_states", n_gap_states), ("n_gap_actions", n_gap_actions), ("n_kl_states", n_kl_states),
-        ("n_kl_samples", n_kl_samples), ("gap_chunk", gap_chunk), ("kl_chunk", kl_chunk))}
+    sizes = {name: _checks.check_int(v, name, low) for name, v, low in (
+        ("n_gap_states", n_gap_states, 1), ("n_gap_actions", n_gap_actions, 1), ("n_kl_states", n_kl_states, 1),
+        ("n_kl_samples", n_kl_samples, 2),  # the KL standardises each state's samples by their variance
+        ("gap_chunk", gap_chunk, 1), ("kl_chunk", kl_chunk, 1))}
     n_gap_actions, n_kl_samples = sizes["n_gap_actions"], sizes["n_kl_samples"]
     ks = _check_ks(ks, n_gap_actions, "ks")
     gap_opts = _gap_options(n_refs, n_iter, n_restarts, reference)

@@ -263,9 +263,9 @@ def _cmd_analyse(args) -> int:
     import json
     import os
 
-    for name in ("gap_states", "gap_actions", "kl_states", "kl_samples"):
-        if getattr(args, name) < 1:
-            return _bad(f"{name}: must be an integer >= 1, got {getattr(args, name)}")
+    for name, low in (("gap_states", 1), ("gap_actions", 1), ("kl_states", 1), ("kl_samples", 2)):
+        if getattr(args, name) < low:
+            return _bad(f"{name}: must be an integer >= {low}, got {getattr(args, name)}")
     from nfsac_jax.runner import run_config
 
     try:  # no folder, no policy, a config.json that is not a run's: refused before anything compiles

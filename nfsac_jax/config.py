@@ -311,8 +311,8 @@ def validate(cfg: Config) -> Config:
     if cfg.host_workers >= cfg.seeds * cfg.num_envs:
         raise ConfigError("host_workers", f"expected at most seeds x num_envs - 1 = {cfg.seeds * cfg.num_envs - 1} "
                           f"(this process steps a share too, each share one environment at least), got {cfg.host_workers}")
-    for name in ("analysis_states", "analysis_samples"):
-        _int_at_least(name, getattr(cfg, name), 1)
+    _int_at_least("analysis_states", cfg.analysis_states, 1)
+    _int_at_least("analysis_samples", cfg.analysis_samples, 2)  # the KL standardises by each state's variance
     for name in ("seed", "first_seed", "start_steps", "checkpoint_every", "analysis_every"):
         _int_at_least(name, getattr(cfg, name), 0)
     if cfg.episode_length is not None:

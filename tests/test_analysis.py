@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from jax.scipy.special import logsumexp
-from scipy import stats
+from scipy import special, stats
 
 from nfsac_jax import analysis as A
 
@@ -187,6 +187,25 @@ def test_kl_gaussian_is_zero_batched():
     assert kl.shape == (s,)
     assert np.all(np.abs(np.asarray(kl)) < 0.03)
     assert abs(float(A.mean_kl_to_standard_normal(a, lp))) < 0.02
+
+
+def test_kl_gaussian_is_zero_at_few_samples():
+    # at n = 16 samples per state the plug-in Gaussian entropy alone is biased by -8 c(16) = -0.53 nats
+    # for 8 dimensions (n std^2 / sigma^2 ~ chi-squared(n - 1)); the estimator adds it back, so its
+    # mean over many states is 0 for a Gaussian of any mean and scales
+    rng = np.random.default_rng(13)
+    s, n, d = 4000, 16, 8
+    mean = rng.normal(size=(s, 1, d)) * 3
+    std = rng.uniform(0.05, 4.0, size=(s, 1, d))
+    a = (mean + std * rng.normal(size=(s, n, d))).astype(np.float32)
+    lp = _normal_logpdf(a, mean.astype(np.float32), std.astype(np.float32))
+    assert d * A._log_std_bias(n) > 0.5
+    assert abs(float(A.mean_kl_to_standard_normal(a, lp))) < 0.04  # std over the 4,000 states: ~0.015
+    # c(n) is the exact Gaussian bias: (log(n/2) - digamma((n-1)/2)) / 2
+    for k in (2, 3, 16, 500):
+        np.testing.assert_allclose(A._log_std_bias(k), 0.5 * (math.log(k / 2) - special.digamma((k - 1) / 2)), rtol=1e-8)
+    with pytest.raises(ValueError, match="samples: expected n >= 2"):
+        A.kl_to_standard_normal(a[:, :1], lp[:, :1])
 
 
 def test_kl_correlated_gaussian_exact():

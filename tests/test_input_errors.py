@@ -109,6 +109,7 @@ ANALYSIS_CASES = [
     ("result['gap']", A.gap_differences, ({"k": [1, 2], "gap": np.zeros(3)},), {}),
     ("samples", A.kl_to_standard_normal, (0.0, 0.0), {}),
     ("samples", A.kl_to_standard_normal, (np.zeros((0, 2)), np.zeros(0)), {}),
+    ("samples", A.kl_to_standard_normal, (np.zeros((1, 2)), np.zeros(1)), {}),  # one sample: no variance
     ("samples", A.kl_to_standard_normal, (np.ones((5, 2), complex), np.zeros(5)), {}),
     ("log_probs", A.kl_to_standard_normal, (X1, 0.0), {}),
     ("log_probs", A.kl_to_standard_normal, (X2, np.zeros(39)), {}),
@@ -126,6 +127,7 @@ ANALYSIS_CASES = [
     ("key", A.policy_shape_report, (_sample_fn, np.zeros((3, 2)), 0), REPORT),
     ("n_gap_actions", A.policy_shape_report, (_sample_fn, np.zeros((3, 2)), KEY), {**REPORT, "n_gap_actions": 0}),
     ("n_kl_states", A.policy_shape_report, (_sample_fn, np.zeros((3, 2)), KEY), {**REPORT, "n_kl_states": 1.5}),
+    ("n_kl_samples", A.policy_shape_report, (_sample_fn, np.zeros((3, 2)), KEY), {**REPORT, "n_kl_samples": 1}),
     ("gap_chunk", A.policy_shape_report, (_sample_fn, np.zeros((3, 2)), KEY), {**REPORT, "gap_chunk": 0}),
     ("ks", A.policy_shape_report, (_sample_fn, np.zeros((3, 2)), KEY), {**REPORT, "ks": (1, 2, 30)}),
     ("reference", A.policy_shape_report, (_sample_fn, np.zeros((3, 2)), KEY), {**REPORT, "reference": "x"}),

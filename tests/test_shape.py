@@ -53,6 +53,25 @@ def test_kl_zero_for_gaussian_positive_for_radial_flows():
     assert _kl(radial, params) > 0.1
 
 
+def test_kl_of_a_gaussian_policy_is_zero_at_the_training_sample_size():
+    # the in-training KL's sizes (500 samples per state) on an 8-dimensional Gaussian policy: before
+    # the estimator added back its finite-sample bias this read -8 c(500) = -0.016 (ant SAC's column)
+    gauss = Policy(8, (16,), "conditional", ())
+    kl = _kl(gauss, gauss.init(jax.random.PRNGKey(0), 2), n_states=200, n=500)
+    assert abs(kl) < 0.003, kl
+
+
+def test_analysis_samples_below_two_are_refused():
+    import dataclasses
+
+    import pytest
+
+    from nfsac_jax.config import ConfigError, resolve, validate
+
+    with pytest.raises(ConfigError, match="analysis_samples: must be an integer >= 2, got 1"):
+        validate(dataclasses.replace(resolve("four_goals-sacnf"), analysis_samples=1))
+
+
 TINY = ["train", "--preset", "four_goals-sacnf", "--steps", "200", "--eval-every", "100", "--seeds", "2",
         "--batch-size", "16", "--buffer-size", "200", "--start-steps", "20", "--critic-hidden", "8",
         "--eval-episodes", "1", "--analysis-every", "200", "--analysis-states", "20", "--analysis-samples", "50",
