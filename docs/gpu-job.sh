@@ -41,6 +41,9 @@
 #                   bench host --seeds 5 --steps 1500 --warmup 300 --presets gym_hopper-sacnf-paper,gym_hopper-sac-paper
 #                 (its JSON is the end of $L/par_N.log)
 #   seq SECS      run the lines of $SEQ (each an `nfsac ...` argument list, as in PAR) one after another
+#                 (give `train` lines `--keep 0` since 2026-12-25: a checkpoint cannot come back and a run
+#                 cannot resume in a later session, and saving humanoid's 5 replay buffers cost 9-17 s
+#                 per 102,400 steps, ~2.5 of the 14 minutes of humanoid-sacnf-gpu)
 #                 in one background queue, each alone on the card, then monitor; follow with `monitor`
 #                 calls on the warm machine, e.g. SEQ="train --quiet --preset halfcheetah-sacnf-gpu --out
 #                 /tmp/runs/mujoco/halfcheetah-sacnf-gpu

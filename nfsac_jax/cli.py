@@ -56,7 +56,7 @@ _TRAIN_FLAGS = [
     ("--eval-every", "eval_every", int, "environment steps between evaluations"),
     ("--eval-episodes", "eval_episodes", int, "deterministic episodes per evaluation"),
     ("--checkpoint-every", "checkpoint_every", int, "environment steps between checkpoints (0: every evaluation)"),
-    ("--keep", "keep", int, "checkpoints to keep"),
+    ("--keep", "keep", int, "checkpoints to keep (0: none written, so the run cannot resume)"),
     ("--analysis-every", "analysis_every", int, "env steps between in-training KL-to-Gaussian metrics (0: off)"),
     ("--analysis-states", "analysis_states", int, "replay states for that KL"),
     ("--analysis-samples", "analysis_samples", int, "samples per state for that KL"),

@@ -88,7 +88,7 @@ class Config:
     analysis_every: int = 100_000        # KL-to-Gaussian metric at the evaluation crossing each multiple; 0: off
     analysis_states: int = 1000          # states (from the replay) for that KL
     analysis_samples: int = 500          # Monte Carlo samples per state
-    keep: int = 2                        # checkpoints kept
+    keep: int = 2                        # checkpoints kept; 0: none written (the run cannot resume)
     matmul_precision: str = "highest"    # TF32 can hurt RL stability; the gpu protocol sets "default"
     # per_leaf: Adam leaf by leaf. flat: each group's Adam on one vector of its leaves (optax.flatten):
     # the same updates (up to float rounding) in fewer compiled kernels, for the latency-bound GPU update; on the 2-core CPU
@@ -163,11 +163,12 @@ class Config:
 
 
 # Fields that may differ between a checkpoint and a resumed run (devices and host_workers change
-# where the work runs, not its results).
-RESUMABLE_FIELDS = ("steps", "out", "devices", "host_workers")
+# where the work runs, checkpoint_every and keep how often it is saved, not its results).
+RESUMABLE_FIELDS = ("steps", "out", "devices", "host_workers", "checkpoint_every", "keep")
 # Fields that may differ between two runs of the same training (the run's name and folder, and where
-# the work ran: a sharded run equals the one-device run up to float reduction order).
-SAME_TRAINING_IGNORES = ("preset", "out", "devices", "host_workers")
+# the work ran: a sharded run equals the one-device run up to float reduction order; how often it
+# was checkpointed).
+SAME_TRAINING_IGNORES = ("preset", "out", "devices", "host_workers", "checkpoint_every", "keep")
 
 
 def config_difference(saved: dict, cfg: Config, ignore=RESUMABLE_FIELDS,
@@ -302,7 +303,7 @@ def validate(cfg: Config) -> Config:
     if len(cfg.critic_hidden) < 1:
         raise ConfigError("critic_hidden", "needs at least one hidden layer")
     for name in ("seeds", "steps", "num_envs", "updates_per_iter", "batch_size", "buffer_size",
-                 "eval_every", "eval_episodes", "keep", "td3_policy_delay"):
+                 "eval_every", "eval_episodes", "td3_policy_delay"):
         _int_at_least(name, getattr(cfg, name), 1)
     _int_at_least("host_workers", cfg.host_workers, 0)
     if cfg.host_workers and not envs.host.is_host(cfg.env):
@@ -311,6 +312,7 @@ def validate(cfg: Config) -> Config:
     if cfg.host_workers >= cfg.seeds * cfg.num_envs:
         raise ConfigError("host_workers", f"expected at most seeds x num_envs - 1 = {cfg.seeds * cfg.num_envs - 1} "
                           f"(this process steps a share too, each share one environment at least), got {cfg.host_workers}")
+    _int_at_least("keep", cfg.keep, 0)  # 0: no checkpoints (a machine whose disk does not outlive the run)
     _int_at_least("analysis_states", cfg.analysis_states, 1)
     _int_at_least("analysis_samples", cfg.analysis_samples, 2)  # the KL standardises by each state's variance
     for name in ("seed", "first_seed", "start_steps", "checkpoint_every", "analysis_every"):

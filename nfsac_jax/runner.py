@@ -393,7 +393,8 @@ def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bo
             os.makedirs(out, exist_ok=True)
             atomic_write(os.path.join(out, "config.json"), json.dumps(cfg.to_dict(), indent=2))
         sharding.barrier("run-prepared")
-        mngr = ckpt.manager(os.path.join(out, "checkpoints"), cfg.keep)
+        if cfg.keep:  # keep 0: no checkpoints (their replay buffers cost seconds per save on big tasks)
+            mngr = ckpt.manager(os.path.join(out, "checkpoints"), cfg.keep)
 
     # Every agent (setting x seed) gets its seed's key and, in a sweep, its setting's hyperparameters
     # as traced inputs, sharded over the devices. A plain run keeps them compile-time constants: the
@@ -444,10 +445,11 @@ def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bo
                     write_tensorboard(out)
             if done_steps % ckpt_every == 0 or done_steps >= cfg.steps:
                 save_policy(out, state.params["policy"])
-                sharding.barrier("save")
-                ckpt.save(mngr, done_steps, state, {
-                    "config": cfg.to_dict(), "env_steps": done_steps, "rows": rows, "wall_s": wall()})
-                last_ckpt = os.path.join(out, "checkpoints", str(done_steps))
+                if mngr is not None:
+                    sharding.barrier("save")
+                    ckpt.save(mngr, done_steps, state, {
+                        "config": cfg.to_dict(), "env_steps": done_steps, "rows": rows, "wall_s": wall()})
+                    last_ckpt = os.path.join(out, "checkpoints", str(done_steps))
 
     if cfg.eval_mode == "overlap":  # the evaluations still in flight, finished here
         rows.extend(_drained_rows(c.drain, state, agents, wall(), last_ckpt))
@@ -471,7 +473,8 @@ def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bo
         if primary:
             atomic_write(os.path.join(out, "summary.json"), json.dumps(summary, indent=2))
         sharding.barrier("close")
-        mngr.close()
+        if mngr is not None:
+            mngr.close()
     return Result(cfg, rows, summary, state, program, out)
 
 

@@ -128,6 +128,30 @@ def test_resume_equals_uninterrupted_run(tmp_path, cache_lookups, compiles):
     assert cfg["steps"] == 300 and cfg["flows"] == 4
 
 
+def test_keep_zero_writes_no_checkpoint_and_trains_the_same(tmp_path):
+    # keep 0: no checkpoints (on a lent machine whose disk goes with it, saving a 5-seed humanoid
+    # replay cost 14-22 s per save), the same rows, the policy and summary still written
+    import dataclasses
+
+    from nfsac_jax.config import SAME_TRAINING_IGNORES, ConfigError, config_difference, validate
+
+    kept, bare = str(tmp_path / "kept"), str(tmp_path / "bare")
+    run(tiny(steps=200, out=kept), progress=False)
+    run(tiny(steps=200, out=bare, keep=0), progress=False)
+    assert os.listdir(os.path.join(kept, "checkpoints")) and not os.path.exists(os.path.join(bare, "checkpoints"))
+    assert {"config.json", "metrics.csv", "policy.msgpack", "summary.json"} <= set(os.listdir(bare))
+    cols = lambda path: [{k: v for k, v in r.items() if k != "wall_s"}  # noqa: E731
+                         for r in __import__("csv").DictReader(open(os.path.join(path, "metrics.csv")))]
+    assert cols(bare) == cols(kept)
+    with pytest.raises(ConfigError, match="resume: checkpoint: no finished checkpoint"):
+        run(tiny(steps=300, out=bare, keep=0), resume=True, progress=False)
+    assert json.load(open(os.path.join(bare, "summary.json")))["env_steps"] == 200  # nothing overwritten
+    cfg = tiny(keep=0)
+    assert config_difference(tiny().to_dict(), cfg, ignore=SAME_TRAINING_IGNORES) is None  # the same training
+    with pytest.raises(ConfigError, match="keep: must be an integer >= 0, got -1"):
+        validate(dataclasses.replace(cfg, keep=-1))
+
+
 def test_runner_matches_pure_train():
     cfg = tiny()
     result = run(cfg, progress=False)
