@@ -384,9 +384,13 @@ def test_a_run_with_host_workers_is_the_run_without(tmp_path):
 
     out = str(tmp_path / "run")
     plain = host_runner.run(validate(resolve(None, **dict(TINY, steps=100, out=out))), progress=False)
-    split = host_runner.run(validate(resolve(None, **dict(TINY, steps=100, host_workers=1))), progress=False)
+    bare = str(tmp_path / "bare")  # keep 0: this folder gets no checkpoint, the same rows and the policy
+    split = host_runner.run(validate(resolve(None, **dict(TINY, steps=100, host_workers=1, keep=0, out=bare))),
+                            progress=False)
     untimed = lambda rows: [{k: v for k, v in r.items() if k != "wall_s"} for r in rows]  # noqa: E731
     assert untimed(split.rows) == untimed(plain.rows) and len(plain.rows) == 2
+    assert os.path.isdir(os.path.join(out, "checkpoints")) and not os.path.exists(os.path.join(bare, "checkpoints"))
+    assert os.path.exists(os.path.join(bare, "policy.msgpack")) and os.path.exists(os.path.join(bare, "summary.json"))
     assert all(math.isfinite(r["train_return"]) and r["train_return"] != 0 for r in plain.rows)
     for a, b in zip(jax.tree_util.tree_leaves(plain.state), jax.tree_util.tree_leaves(split.state)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
