@@ -26,7 +26,12 @@ def _quiet():
     logging.getLogger("absl").setLevel(logging.ERROR)
 
 
-def manager(directory: str, keep: int) -> ocp.CheckpointManager:
+def manager(directory: str, keep: int) -> Optional[ocp.CheckpointManager]:
+    """The run's checkpoint manager keeping the `keep` latest; None for keep 0 (no checkpoints: a
+    machine whose disk goes with it, where saving the replay buffers costs seconds per save), which
+    `save` and `close` take as nothing to do."""
+    if keep == 0:
+        return None
     _quiet()
     options = ocp.CheckpointManagerOptions(
         max_to_keep=keep, create=True, enable_async_checkpointing=False, cleanup_tmp_directories=True)
@@ -49,10 +54,19 @@ def _rebuild(template: Any, payload: dict) -> Any:
     return jax.tree_util.tree_unflatten(treedef, out)
 
 
-def save(mngr: ocp.CheckpointManager, step: int, state: Any, meta: dict) -> None:
+def save(mngr: Optional[ocp.CheckpointManager], step: int, state: Any, meta: dict) -> bool:
+    """Write the checkpoint of `step`; whether one was written (False without a manager: keep 0)."""
+    if mngr is None:
+        return False
     mngr.save(int(step), args=ocp.args.Composite(state=ocp.args.StandardSave(_payload(state)),
                                                  meta=ocp.args.JsonSave(meta)))
     mngr.wait_until_finished()
+    return True
+
+
+def close(mngr: Optional[ocp.CheckpointManager]) -> None:
+    if mngr is not None:
+        mngr.close()
 
 
 def latest_step(directory: str) -> Optional[int]:

@@ -286,8 +286,7 @@ def _train(cfg, meta, resume, overwrite, hp, fns, train_envs, eval_envs, progres
             shutil.rmtree(out)
         os.makedirs(out, exist_ok=True)
         atomic_write(os.path.join(out, "config.json"), json.dumps(cfg.to_dict(), indent=2))
-        if cfg.keep:  # keep 0: no checkpoints, as runner.run
-            mngr = ckpt.manager(os.path.join(out, "checkpoints"), cfg.keep)
+        mngr = ckpt.manager(os.path.join(out, "checkpoints"), cfg.keep)  # None for keep 0
 
     keys = seed_keys(cfg)
     rows: list = []
@@ -344,9 +343,8 @@ def _train(cfg, meta, resume, overwrite, hp, fns, train_envs, eval_envs, progres
                 write_tensorboard(out)
             if done_steps % ckpt_every == 0 or done_steps >= cfg.steps:
                 save_policy(out, state.params["policy"])
-                if mngr is not None:
-                    ckpt.save(mngr, done_steps, state, {
-                        "config": cfg.to_dict(), "env_steps": done_steps, "rows": rows, "wall_s": wall()})
+                if ckpt.save(mngr, done_steps, state, {
+                        "config": cfg.to_dict(), "env_steps": done_steps, "rows": rows, "wall_s": wall()}):
                     last_ckpt = os.path.join(out, "checkpoints", str(done_steps))
 
     summary = summarize(rows, cfg.seeds, wall())
@@ -354,8 +352,7 @@ def _train(cfg, meta, resume, overwrite, hp, fns, train_envs, eval_envs, progres
     summary["host_train_s"], summary["host_eval_s"] = round(timing["train_s"], 3), round(timing["eval_s"], 3)
     if out is not None:
         atomic_write(os.path.join(out, "summary.json"), json.dumps(summary, indent=2))
-        if mngr is not None:
-            mngr.close()
+        ckpt.close(mngr)
     return Result(cfg, rows, summary, state, hp, out)
 
 

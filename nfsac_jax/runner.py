@@ -393,8 +393,7 @@ def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bo
             os.makedirs(out, exist_ok=True)
             atomic_write(os.path.join(out, "config.json"), json.dumps(cfg.to_dict(), indent=2))
         sharding.barrier("run-prepared")
-        if cfg.keep:  # keep 0: no checkpoints (their replay buffers cost seconds per save on big tasks)
-            mngr = ckpt.manager(os.path.join(out, "checkpoints"), cfg.keep)
+        mngr = ckpt.manager(os.path.join(out, "checkpoints"), cfg.keep)  # None for keep 0
 
     # Every agent (setting x seed) gets its seed's key and, in a sweep, its setting's hyperparameters
     # as traced inputs, sharded over the devices. A plain run keeps them compile-time constants: the
@@ -445,10 +444,9 @@ def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bo
                     write_tensorboard(out)
             if done_steps % ckpt_every == 0 or done_steps >= cfg.steps:
                 save_policy(out, state.params["policy"])
-                if mngr is not None:
-                    sharding.barrier("save")
-                    ckpt.save(mngr, done_steps, state, {
-                        "config": cfg.to_dict(), "env_steps": done_steps, "rows": rows, "wall_s": wall()})
+                sharding.barrier("save")
+                if ckpt.save(mngr, done_steps, state, {
+                        "config": cfg.to_dict(), "env_steps": done_steps, "rows": rows, "wall_s": wall()}):
                     last_ckpt = os.path.join(out, "checkpoints", str(done_steps))
 
     if cfg.eval_mode == "overlap":  # the evaluations still in flight, finished here
@@ -473,8 +471,7 @@ def run(cfg: Config, resume: bool = False, overwrite: bool = False, progress: bo
         if primary:
             atomic_write(os.path.join(out, "summary.json"), json.dumps(summary, indent=2))
         sharding.barrier("close")
-        if mngr is not None:
-            mngr.close()
+        ckpt.close(mngr)
     return Result(cfg, rows, summary, state, program, out)
 
 

@@ -176,13 +176,19 @@ def _normal_logpdf(x, mean, std):
     return jnp.sum(-0.5 * ((x - mean) / std) ** 2 - jnp.log(std) - 0.5 * math.log(2 * math.pi), -1)
 
 
-def test_kl_gaussian_is_zero_batched():
-    rng = np.random.default_rng(9)
-    s, n, d = 4, 20_000, 3
+def _gaussian_states(seed, s, n, d):
+    """n samples at each of s states from diagonal Gaussians of random means and scales, with their
+    exact log-densities: ([s, n, d], [s, n])."""
+    rng = np.random.default_rng(seed)
     mean = rng.normal(size=(s, 1, d)) * 3
     std = rng.uniform(0.05, 4.0, size=(s, 1, d))
     a = (mean + std * rng.normal(size=(s, n, d))).astype(np.float32)
-    lp = _normal_logpdf(a, mean.astype(np.float32), std.astype(np.float32))
+    return a, _normal_logpdf(a, mean.astype(np.float32), std.astype(np.float32))
+
+
+def test_kl_gaussian_is_zero_batched():
+    s = 4
+    a, lp = _gaussian_states(9, s, 20_000, 3)
     kl = A.kl_to_standard_normal(a, lp)
     assert kl.shape == (s,)
     assert np.all(np.abs(np.asarray(kl)) < 0.03)
@@ -193,12 +199,8 @@ def test_kl_gaussian_is_zero_at_few_samples():
     # at n = 16 samples per state the plug-in Gaussian entropy alone is biased by -8 c(16) = -0.53 nats
     # for 8 dimensions (n std^2 / sigma^2 ~ chi-squared(n - 1)); the estimator adds it back, so its
     # mean over many states is 0 for a Gaussian of any mean and scales
-    rng = np.random.default_rng(13)
-    s, n, d = 4000, 16, 8
-    mean = rng.normal(size=(s, 1, d)) * 3
-    std = rng.uniform(0.05, 4.0, size=(s, 1, d))
-    a = (mean + std * rng.normal(size=(s, n, d))).astype(np.float32)
-    lp = _normal_logpdf(a, mean.astype(np.float32), std.astype(np.float32))
+    n, d = 16, 8
+    a, lp = _gaussian_states(13, 4000, n, d)
     assert d * A._log_std_bias(n) > 0.5
     assert abs(float(A.mean_kl_to_standard_normal(a, lp))) < 0.04  # std over the 4,000 states: ~0.015
     # c(n) is the exact Gaussian bias: (log(n/2) - digamma((n-1)/2)) / 2

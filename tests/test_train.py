@@ -1,4 +1,5 @@
 """The compiled training program: determinism, seeds, vmap, stored transitions, resume."""
+import csv
 import json
 import os
 
@@ -101,6 +102,12 @@ def test_gaussian_v_critic_td3_and_autotune_run():
             assert float(m["alpha"][0, -1]) != pytest.approx(cfg.alpha)
 
 
+def _columns(run_dir):
+    """A run folder's metrics.csv rows, every column but the wall time."""
+    with open(os.path.join(run_dir, "metrics.csv")) as f:
+        return [{k: v for k, v in r.items() if k != "wall_s"} for r in csv.DictReader(f)]
+
+
 def test_resume_equals_uninterrupted_run(tmp_path, cache_lookups, compiles):
     from nfsac_jax.runner import forget_compiled
 
@@ -119,9 +126,7 @@ def test_resume_equals_uninterrupted_run(tmp_path, cache_lookups, compiles):
     # resume compiles nothing new (it once compiled the segment again: P('agents') vs jit's P())
     lookups = cache_lookups()
     assert "/jax/compilation_cache/cache_hits" in lookups and "/jax/compilation_cache/cache_misses" not in lookups
-    cols = lambda path: [{k: v for k, v in r.items() if k != "wall_s"}
-                         for r in __import__("csv").DictReader(open(os.path.join(path, "metrics.csv")))]
-    assert cols(part) == cols(str(tmp_path / "full"))
+    assert _columns(part) == _columns(str(tmp_path / "full"))
     summary = json.load(open(os.path.join(part, "summary.json")))
     assert summary["env_steps"] == 300 and len(summary["per_seed_max_eval_return"]) == 2
     cfg = json.load(open(os.path.join(part, "config.json")))
@@ -130,7 +135,7 @@ def test_resume_equals_uninterrupted_run(tmp_path, cache_lookups, compiles):
 
 def test_keep_zero_writes_no_checkpoint_and_trains_the_same(tmp_path):
     # keep 0: no checkpoints (on a lent machine whose disk goes with it, saving a 5-seed humanoid
-    # replay cost 14-22 s per save), the same rows, the policy and summary still written
+    # replay cost 9-17 s per save), the same rows, the policy and summary still written
     import dataclasses
 
     from nfsac_jax.config import SAME_TRAINING_IGNORES, ConfigError, config_difference, validate
@@ -140,9 +145,7 @@ def test_keep_zero_writes_no_checkpoint_and_trains_the_same(tmp_path):
     run(tiny(steps=200, out=bare, keep=0), progress=False)
     assert os.listdir(os.path.join(kept, "checkpoints")) and not os.path.exists(os.path.join(bare, "checkpoints"))
     assert {"config.json", "metrics.csv", "policy.msgpack", "summary.json"} <= set(os.listdir(bare))
-    cols = lambda path: [{k: v for k, v in r.items() if k != "wall_s"}  # noqa: E731
-                         for r in __import__("csv").DictReader(open(os.path.join(path, "metrics.csv")))]
-    assert cols(bare) == cols(kept)
+    assert _columns(bare) == _columns(kept)
     with pytest.raises(ConfigError, match="resume: checkpoint: no finished checkpoint"):
         run(tiny(steps=300, out=bare, keep=0), resume=True, progress=False)
     assert json.load(open(os.path.join(bare, "summary.json")))["env_steps"] == 200  # nothing overwritten
