@@ -1,6 +1,6 @@
 """The core table of docs/RESULTS.md ("MuJoCo at the `gpu` protocol"), rebuilt from the per-run files
 archived under docs/gpu-*/, so that a reader can check every cell against the runs' own rows; and
-the humanoid rows of the same `nfsac table mujoco` (the rest of the paper) as their runs come back.
+the humanoid and rllab humanoid rows of the same `nfsac table mujoco` (the rest of the paper) as their runs come back.
 
     python docs/core_table.py OUT        (make table-gpu-archive: OUT = runs-archive)
 
@@ -43,6 +43,7 @@ CELLS = {
     # the rest of the paper's mujoco table (issue 18); SAC stopped by the device budget one segment short of 1M
     "humanoid-sac-gpu": ["gpu-2026-12-24g/humanoid-sac-gpu.partial-993k.csv"],
     "humanoid-sacnf-gpu": ["gpu-2026-12-25/humanoid-sacnf-gpu.csv"],
+    "humanoid_rllab-sacnf-gpu": ["gpu-2026-12-25b/humanoid_rllab-sacnf-gpu.csv"],  # 3M steps
 }
 
 

@@ -73,6 +73,9 @@
 #                 Later seeds load Brax's programs from the persistent cache the seq lines set (checked
 #                 on the 2-core CPU: a second walker2d seed at --steps 20480 added no cache entry and
 #                 took 117 s against the first's 180 s), so each seed as its own process costs no recompile.
+#                 The rllab humanoid SAC-NF (train --quiet --keep 0 --preset humanoid_rllab-sacnf-gpu, 3M
+#                 steps; one H100, 2026-12-25): 1,214 s from process start, over `seq 570`, `monitor
+#                 585` and `monitor 240` (done 50 s into it), when the machine comes at the first call.
 #                 One H100, 2026-12-24: walker2d seed 2 582 s, halfcheetah seed 0 ~620 s from process start;
 #                 one H200, 2026-12-24: halfcheetah seed 1 634 s (then `CUT=1 bash job.sh cut 480` ends
 #                 the queue when the budget cannot finish seed 2).

@@ -1,6 +1,6 @@
 """The conditional-vs-average ablation (supplementary): the same SAC-NF with the base scale either
 state-dependent (conditional, sigma(s)) or a free vector (average), on every MuJoCo table task.
-Presets: f"ablation_{task}-{conditional|average}-{paper|fast}".
+Presets: f"ablation_{task}-{conditional|average}-{paper|fast|gpu}".
 """
 from experiments._protocols import presets_for, sacnf
 from experiments.mujoco import TASKS

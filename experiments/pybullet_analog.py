@@ -5,7 +5,7 @@ Gaussian SAC vs radial, planar and IAF flows, with the supplementary table's set
 | Humanoid | 3, 0.05, average | 3, 0.01, conditional | 4, 0.01, conditional |
 | Flagrun | 5, 0.05, conditional | 4, 0.05, conditional | 3, 0.05, average |
 | FlagrunHarder | 3, 0.05, conditional | 3, 0.01, average | 3, 0.05, average |
-Presets: f"{name}-{gaussian|radial|planar|iaf}-{paper|fast}" with name pybullet_humanoid,
+Presets: f"{name}-{gaussian|radial|planar|iaf}-{paper|fast|gpu}" with name pybullet_humanoid,
 pybullet_flagrun, pybullet_flagrun_harder.
 """
 from experiments._protocols import SAC, presets_for, sacnf

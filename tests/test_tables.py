@@ -429,3 +429,4 @@ def test_results_core_table_is_what_the_archived_runs_say(tmp_path):
     # a run stopped early (archived as {preset}.partial-{N}k.csv) is rebuilt unfinished, never final
     assert built["humanoid"][0].endswith("(unfinished: 993k steps, evaluated to 922k)"), built["humanoid"]
     assert re.fullmatch(r"\d+ \+- \d+", built["humanoid"][1]), built["humanoid"]  # SAC-NF's full run: final
+    assert re.fullmatch(r"\d+ \+- \d+", built["humanoid_rllab"][1]), built["humanoid_rllab"]  # 3M steps: final
