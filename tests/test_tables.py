@@ -430,3 +430,21 @@ def test_results_core_table_is_what_the_archived_runs_say(tmp_path):
     assert built["humanoid"][0].endswith("(unfinished: 993k steps, evaluated to 922k)"), built["humanoid"]
     assert re.fullmatch(r"\d+ \+- \d+", built["humanoid"][1]), built["humanoid"]  # SAC-NF's full run: final
     assert re.fullmatch(r"\d+ \+- \d+", built["humanoid_rllab"][1]), built["humanoid_rllab"]  # 3M steps: final
+    # the rest of the paper's humanoid rows: the docs' table states what the archived runs say, a cell
+    # not run as "-", an unfinished one with the same steps
+    head = next(i for i, line in enumerate(lines) if line.startswith("| task | steps | ours SAC | ours SAC-NF | paper"))
+    rest = {}
+    for line in lines[head + 2:]:
+        if not line.startswith("|"):
+            break
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        rest[cells[0]] = cells[2:4]
+    assert set(rest) == {"humanoid", "humanoid_rllab"}
+    for task, cells in rest.items():
+        for stated_cell, built_cell in zip(cells, built[task][:2]):
+            if built_cell == "-":
+                assert stated_cell.startswith("- "), (task, stated_cell)
+            else:
+                assert number(stated_cell) == number(built_cell), (task, stated_cell, built_cell)
+                assert stated_cell.endswith(")") == built_cell.endswith(")"), (task, stated_cell, built_cell)
+    assert rest["humanoid"][0].endswith("(unfinished: 993k steps, evaluated to 922k)")
