@@ -7,7 +7,8 @@ the humanoid and rllab humanoid rows of the same `nfsac table mujoco` (the rest 
 CELLS below names the archived CSV of each cell (several for Brax's SAC, whose seeds ran as
 separate processes). This writes OUT/table/ (one run folder per cell,
 by docs/rebuild_runs.py; Brax's seeds rebuilt in OUT/parts/ and merged as `nfsac brax-sac --merge`
-merges them), then runs `nfsac table mujoco OUT/table --protocol gpu --out OUT` (the table printed and
+merges them; the in-training KL of the runs measured before its bias correction corrected, see
+KL_BEFORE_BIAS_FIX), then runs `nfsac table mujoco OUT/table --protocol gpu --out OUT` (the table printed and
 written to OUT/table_mujoco.md/.csv).
 Not part of the library; tests/test_tables.py checks that the table in docs/RESULTS.md says what
 this prints. An OUT folder that exists exits with a one-line error and code 2 (nothing overwritten).
@@ -47,6 +48,41 @@ CELLS = {
 }
 
 
+# Cells whose archived `kl_to_gaussian` column was logged before the KL's finite-sample bias was added
+# back (2026-12-25, nfsac_jax.analysis.kl_to_standard_normal): the rebuild adds that exact constant,
+# d c(n) for d action dimensions and n samples per state, as docs/RESULTS.md's KL figures do, so that
+# every rebuilt KL is the corrected one. Runs trained since log the corrected value.
+KL_BEFORE_BIAS_FIX = ("hopper-sac-gpu", "hopper-sacnf-gpu", "walker2d-sac-gpu", "walker2d-sacnf-gpu",
+                      "halfcheetah-sac-gpu", "halfcheetah-sacnf-gpu", "ant-sac-gpu", "ant-sacnf-gpu",
+                      "humanoid-sac-gpu", "humanoid-sacnf-gpu")
+
+
+def add_kl_bias(run_dir: str) -> float:
+    """Add d c(n) to every logged `kl_to_gaussian` of a rebuilt run folder's metrics.csv, in place;
+    returns the constant added."""
+    import csv
+    import json
+
+    import envs
+    from nfsac_jax.analysis import log_std_bias
+
+    with open(os.path.join(run_dir, "config.json")) as f:
+        cfg = json.load(f)
+    shift = envs.make(cfg["env"]).action_size * log_std_bias(cfg["analysis_samples"])
+    path = os.path.join(run_dir, "metrics.csv")
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    fields = list(rows[0])
+    for row in rows:
+        if row["kl_to_gaussian"]:
+            row["kl_to_gaussian"] = repr(float(row["kl_to_gaussian"]) + shift)
+    with open(path, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=fields)
+        writer.writeheader()
+        writer.writerows(rows)
+    return shift
+
+
 def _rebuild_runs():
     spec = importlib.util.spec_from_file_location("rebuild_runs", os.path.join(DOCS, "rebuild_runs.py"))
     module = importlib.util.module_from_spec(spec)
@@ -70,6 +106,8 @@ def build(out: str) -> None:
             rebuild(table, os.path.join(DOCS, csvs[0]))
         else:
             merge(os.path.join(table, cell), [rebuild(parts, os.path.join(DOCS, c)) for c in csvs])
+        if cell in KL_BEFORE_BIAS_FIX:
+            add_kl_bias(os.path.join(table, cell))
 
 
 def main(argv) -> int:

@@ -470,10 +470,10 @@ def kl_to_standard_normal(samples: Any, log_probs: Any, eps: float = 1e-6) -> ja
     z = (a - mean) / std
     log_pi_std = lp + jnp.sum(jnp.log(std), axis=-1)
     log_normal = -0.5 * jnp.sum(z * z, axis=-1) - 0.5 * d * math.log(2.0 * math.pi)
-    return jnp.mean(log_pi_std - log_normal, axis=-1) + d * _log_std_bias(n)
+    return jnp.mean(log_pi_std - log_normal, axis=-1) + d * log_std_bias(n)
 
 
-def _log_std_bias(n: int) -> float:
+def log_std_bias(n: int) -> float:
     """c(n) = log sigma - E[log std] of n >= 2 Gaussian samples (std with 1/n): (log(n/2) - digamma((n-1)/2)) / 2.
     In Python floats, as n is a static shape (a jnp digamma would be staged under jit)."""
     x, psi = (n - 1) / 2.0, 0.0

@@ -201,11 +201,11 @@ def test_kl_gaussian_is_zero_at_few_samples():
     # mean over many states is 0 for a Gaussian of any mean and scales
     n, d = 16, 8
     a, lp = _gaussian_states(13, 4000, n, d)
-    assert d * A._log_std_bias(n) > 0.5
+    assert d * A.log_std_bias(n) > 0.5
     assert abs(float(A.mean_kl_to_standard_normal(a, lp))) < 0.04  # std over the 4,000 states: ~0.015
     # c(n) is the exact Gaussian bias: (log(n/2) - digamma((n-1)/2)) / 2
     for k in (2, 3, 16, 500):
-        np.testing.assert_allclose(A._log_std_bias(k), 0.5 * (math.log(k / 2) - special.digamma((k - 1) / 2)), rtol=1e-8)
+        np.testing.assert_allclose(A.log_std_bias(k), 0.5 * (math.log(k / 2) - special.digamma((k - 1) / 2)), rtol=1e-8)
     with pytest.raises(ValueError, match="samples: expected n >= 2"):
         A.kl_to_standard_normal(a[:, :1], lp[:, :1])
 

@@ -448,3 +448,23 @@ def test_results_core_table_is_what_the_archived_runs_say(tmp_path):
                 assert number(stated_cell) == number(built_cell), (task, stated_cell, built_cell)
                 assert stated_cell.endswith(")") == built_cell.endswith(")"), (task, stated_cell, built_cell)
     assert rest["humanoid"][0].endswith("(unfinished: 993k steps, evaluated to 922k)")
+    # the KL of runs logged before its bias correction is rebuilt corrected (d c(n) added), the later
+    # runs' as logged: the Gaussian controls then read 0 in expectation, as the corrected estimator does
+    import csv
+
+    import numpy as np
+
+    from nfsac_jax.analysis import log_std_bias
+
+    def kl_column(path):
+        with open(path) as f:
+            return np.array([float(r["kl_to_gaussian"]) for r in csv.DictReader(f) if r["kl_to_gaussian"]])
+
+    table = tmp_path / "x" / "table"
+    for cell, d in (("ant-sac-gpu", 8), ("humanoid-sacnf-gpu", 17)):
+        archived = kl_column(os.path.join(docs, core_table.CELLS[cell][0]))
+        np.testing.assert_allclose(kl_column(table / cell / "metrics.csv"), archived + d * log_std_bias(500), rtol=1e-6)
+    assert abs(kl_column(table / "ant-sac-gpu" / "metrics.csv").mean()) < 2e-3  # a Gaussian policy: ~0
+    assert "humanoid_rllab-sacnf-gpu" not in core_table.KL_BEFORE_BIAS_FIX
+    np.testing.assert_array_equal(kl_column(table / "humanoid_rllab-sacnf-gpu" / "metrics.csv"),
+                                  kl_column(os.path.join(docs, core_table.CELLS["humanoid_rllab-sacnf-gpu"][0])))
