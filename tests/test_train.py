@@ -32,14 +32,9 @@ def test_pure_train_vmaps_over_seeds_and_repeats():
     assert not np.allclose(m1["q_loss"][0], m1["q_loss"][1])  # different seeds differ
     assert np.all(m1["env_steps"][:, -1] == cfg.steps)
     assert np.all(m1["nonfinite"] == -1)
-
-
-def test_seed_i_does_not_depend_on_number_of_seeds():
-    # the pure train function; the runner's runs: tests/test_merge.py (seeds 0 and 1-3 are the 4-seed run's)
-    cfg2, cfg1 = tiny(), tiny(seeds=1)
-    _, m2 = jax.jit(jax.vmap(make_train(cfg2)))(seed_keys(cfg2))
-    _, m1 = jax.jit(jax.vmap(make_train(cfg1)))(seed_keys(cfg1))
-    np.testing.assert_allclose(m1["eval_return"][0], m2["eval_return"][0], rtol=1e-5, atol=1e-5)
+    # seed i does not depend on how many seeds are vmapped with it: tests/test_merge.py (the runner's
+    # 1- and 3-seed runs are the 4-seed run's, every metric column) and tests/test_sweep.py (the pure
+    # program at 2 agents and at 4, bit for bit at XLA's default optimisation)
 
 
 def test_replay_stores_true_next_obs_and_terminal_flags():
