@@ -85,7 +85,7 @@ class Config:
     # step costs the same for 128 or 256 environments, the evaluation then costs almost nothing.
     eval_mode: str = "end"
     checkpoint_every: int = 0            # environment steps; 0: at every evaluation
-    analysis_every: int = 100_000        # KL-to-Gaussian metric at the evaluation crossing each multiple; 0: off
+    analysis_every: int = 100_000        # KL-to-Gaussian metric at the evaluation crossing each multiple; 0: off; SAC only (TD3's column stays empty)
     analysis_states: int = 1000          # states (from the replay) for that KL
     analysis_samples: int = 500          # Monte Carlo samples per state
     keep: int = 2                        # checkpoints kept; 0: none written (the run cannot resume)

@@ -474,7 +474,7 @@ def kl(run_dirs, out_dir: str) -> list[str]:
     """The paper's figure of the KL during training: the in-training kl_to_gaussian column (the
     standardised policy against N(0, I), every analysis_every steps; nfsac_jax/shape.py), mean over
     seeds with a +-1 std band, unsmoothed, one line per run. A Gaussian SAC run beside it shows the
-    estimator's floor (its true KL is 0). Runs without the column (analysis_every 0) are left out."""
+    estimator's floor (its true KL is 0). Runs without the column (analysis_every 0, or TD3) are left out."""
     return _series_figure(curve_series(run_dirs, window=1, column="kl_to_gaussian"),
                           "KL(standardised policy || N(0, I))", os.path.join(out_dir, "kl_to_gaussian.png"), hline=0.0)
 

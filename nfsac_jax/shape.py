@@ -18,6 +18,14 @@ import numpy as np
 from nfsac_jax import analysis
 
 
+def not_analysable(algo: str) -> str | None:
+    """Why a run trained by `algo` has no policy shape to measure (a one-line error), or None. TD3
+    acts deterministically and never trains its Gaussian head (trainer.Program.analyses)."""
+    if algo == "sac":
+        return None
+    return f"algo: the shape analysis measures a stochastic policy; allowed: sac, this run has {algo}"
+
+
 def gaussian_counterpart_params(cfg: dict, obs_size: int, act_size: int) -> int:
     """Policy parameters of the paper's Gaussian SAC at this task: 2 hidden layers of 256
     (16 for the toy tasks), conditional scale."""
@@ -42,6 +50,9 @@ def analyse_run(run_dir: str, seeds=None, key: int = 0, n_gap_states: int = 500,
     from nfsac_jax.runner import atomic_write, load, run_config
 
     cfg = run_config(run_dir).to_dict()  # a bad folder fails here, before any seed is analysed
+    why = not_analysable(cfg["algo"])
+    if why:
+        raise ValueError(why)
     seeds = range(cfg["seeds"]) if seeds is None else seeds
     per_seed, example = [], None
     for s in seeds:

@@ -148,6 +148,10 @@ class Program:
         self.critics = Critics(cfg.critic_hidden)
         self.tx = make_optimizer(cfg)
         self.target_entropy = -float(self.act_size) if cfg.target_entropy is None else float(cfg.target_entropy)
+        # the in-training shape KL (analysis_every): SAC only. TD3 acts with its deterministic action
+        # (plus fixed exploration noise) and never trains its Gaussian head, whose samples are
+        # Gaussian by construction: a KL of them would read ~0 and say nothing of the policy
+        self.analyses = cfg.analysis_every > 0 and cfg.algo == "sac"
 
     # ------------------------------------------------------------ hyperparameters
     def hparams(self, cfg: Config | None = None) -> HParams:
@@ -493,9 +497,10 @@ class Program:
         return jnp.mean(jax.lax.map(one_state, (obs, keys), batch_size=min(50, obs.shape[0])))
 
     def analyse_now(self, env_steps_after):
-        """Whether the segment ending at `env_steps_after` crosses a multiple of analysis_every."""
+        """Whether the segment ending at `env_steps_after` crosses a multiple of analysis_every
+        (never where the program computes no KL: analysis off, or TD3)."""
         every = self.cfg.analysis_every
-        if every <= 0:
+        if not self.analyses:
             return jnp.zeros((), bool)
         before = env_steps_after - self.cfg.eval_every
         return (env_steps_after // every) > (before // every)
@@ -523,11 +528,11 @@ class Program:
             none = eval_steps < 0  # the first segments: no cohort has finished yet
             eval_return = jnp.where(none, jnp.nan, eval_return)
             eval_std = jnp.where(none, jnp.nan, eval_std)
-        if self.cfg.analysis_every > 0:
+        if self.analyses:
             kl = jax.lax.cond(jnp.asarray(analyse),
                               lambda: self.shape_kl(state.params["policy"], state.replay, jax.random.fold_in(k_eval, 1)),
                               lambda: jnp.asarray(jnp.nan, jnp.float32))
-        else:  # off: not even compiled (a branch not taken still reserves its memory)
+        else:  # off or TD3: not even compiled (a branch not taken still reserves its memory)
             kl = jnp.asarray(jnp.nan, jnp.float32)
         ready = m["ready"]
         update_iters = jnp.sum(ready)
