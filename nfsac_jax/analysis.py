@@ -438,7 +438,7 @@ def kl_to_standard_normal(samples: Any, log_probs: Any, eps: float = 1e-6) -> ja
 
     samples: [..., n, d] actions a ~ pi(.|s), n >= 2 ([n]: one dimension); log_probs: [..., n] exact
     log pi(a|s). Each state's samples are standardised with their sample moments, a' = (a - mean) / std
-    (per dimension, std with 1/n, floored at ``eps``); the density of a' is
+    (per dimension, std with 1/n); the density of a' is
     log pi'(a') = log pi(a) + sum_j log std_j, and
       KL = mean_n [log pi'(a') - log N(a'; 0, I)] + d c(n)               -> [...]
     Since the a' have unit sample variance the plug-in term equals H(N(0, diag std^2)) - H_MC(pi),
@@ -448,6 +448,13 @@ def kl_to_standard_normal(samples: Any, log_probs: Any, eps: float = 1e-6) -> ja
     policy of 8 action dimensions read -0.016). Adding d c(n) makes the estimate exactly unbiased for
     a Gaussian with a diagonal covariance (expectation 0, whatever its mean and scales), > 0 in
     expectation for a policy that is not one (up to the same O(1/n) error in the moments' entropy).
+
+    A state is NaN where a dimension cannot be standardised: its sample std is at most ``eps`` times
+    its largest |sample| (within a few float32 steps of zero spread: a policy whose sigma(s) is far
+    below |mu(s)|, as log sigma's floor of -20 allows, samples the same float every time). Its log
+    pi still counts the true sigma, so no floor on the std gives the KL there (a floor of 1e-6 read
+    +6 nats per such dimension of a Gaussian: the sigma of e^-20 against it). Means over states
+    (``mean_kl_to_standard_normal``, the trainer's column, the report) leave such states out.
     """
     a, one_d = _sample(samples, "samples")
     _checks.check_numeric(log_probs, "log_probs")
@@ -466,11 +473,13 @@ def kl_to_standard_normal(samples: Any, log_probs: Any, eps: float = 1e-6) -> ja
                          f"by their variance), got shape {tuple(a.shape[:-1]) if one_d else tuple(a.shape)}")
     mean = jnp.mean(a, axis=-2, keepdims=True)
     std = jnp.sqrt(jnp.mean((a - mean) ** 2, axis=-2, keepdims=True))
-    std = jnp.maximum(std, eps)
+    resolved = jnp.all(std > eps * jnp.max(jnp.abs(a), axis=-2, keepdims=True), axis=(-2, -1))
+    std = jnp.where(std > 0, std, 1.0)  # unresolved states are NaN below; no division by zero on the way
     z = (a - mean) / std
     log_pi_std = lp + jnp.sum(jnp.log(std), axis=-1)
     log_normal = -0.5 * jnp.sum(z * z, axis=-1) - 0.5 * d * math.log(2.0 * math.pi)
-    return jnp.mean(log_pi_std - log_normal, axis=-1) + d * log_std_bias(n)
+    kl = jnp.mean(log_pi_std - log_normal, axis=-1) + d * log_std_bias(n)
+    return jnp.where(resolved, kl, jnp.nan)
 
 
 def log_std_bias(n: int) -> float:
@@ -486,8 +495,9 @@ def log_std_bias(n: int) -> float:
 
 
 def mean_kl_to_standard_normal(samples: Any, log_probs: Any, eps: float = 1e-6) -> jax.Array:
-    """State-averaged ``kl_to_standard_normal`` (the paper's E_s[KL]); a scalar."""
-    return jnp.mean(kl_to_standard_normal(samples, log_probs, eps))
+    """State-averaged ``kl_to_standard_normal`` (the paper's E_s[KL]) over the states it can
+    standardise; a scalar, NaN where it can standardise none."""
+    return jnp.nanmean(kl_to_standard_normal(samples, log_probs, eps))
 
 
 # --------------------------------------------------------------------------------------------------
@@ -617,8 +627,10 @@ def policy_shape_report(sample_fn: Callable[[Any, jax.Array, int], tuple], state
                                      len(idx), n_kl_samples, "n_kl_samples")
         kls.append(np.asarray(_kl_kernel(_as_float(actions, "sample_fn actions"), jnp.asarray(log_probs)))[:m])
     kl = np.concatenate(kls, 0).astype(np.float64)
-    out["kl_to_standard_normal"] = float(kl.mean())
-    out["kl_to_standard_normal_std"] = float(kl.std())
+    kl_ok = kl[np.isfinite(kl)]  # states with a dimension that cannot be standardised are left out
+    out["kl_to_standard_normal"] = float(kl_ok.mean()) if kl_ok.size else float("nan")
+    out["kl_to_standard_normal_std"] = float(kl_ok.std()) if kl_ok.size else float("nan")
+    out["kl_unresolved_states"] = float(kl.size - kl_ok.size)
 
     out["n_gap_states"] = float(m_gap)
     out["n_gap_actions"] = float(n_gap_actions)

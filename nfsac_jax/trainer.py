@@ -494,7 +494,8 @@ class Program:
             return analysis.kl_to_standard_normal(actions, log_probs)[0]
 
         keys = jax.random.split(key, obs.shape[0])
-        return jnp.mean(jax.lax.map(one_state, (obs, keys), batch_size=min(50, obs.shape[0])))
+        # states with a dimension that cannot be standardised are NaN (analysis.kl_to_standard_normal): left out
+        return jnp.nanmean(jax.lax.map(one_state, (obs, keys), batch_size=min(50, obs.shape[0])))
 
     def analyse_now(self, env_steps_after):
         """Whether the segment ending at `env_steps_after` crosses a multiple of analysis_every

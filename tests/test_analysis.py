@@ -239,13 +239,33 @@ def test_kl_bimodal_and_skewed_positive():
     assert kl_e > 0.3
 
 
-def test_kl_degenerate_dimension_is_finite():
+def test_kl_degenerate_dimension_is_nan_and_left_out_of_the_mean():
     a = np.zeros((100, 2), np.float32)
     a[:, 1] = np.random.default_rng(12).normal(size=100)
-    kl = A.kl_to_standard_normal(a, jnp.zeros(100))
-    assert np.isfinite(float(kl))
+    assert np.isnan(float(A.kl_to_standard_normal(a, jnp.zeros(100))))  # no spread in dimension 0
     with pytest.raises(ValueError):
         A.kl_to_standard_normal(a, jnp.zeros(99))
+    # beside a state that can be standardised, the mean over states is that state's KL
+    b, lp = _gaussian_states(14, 1, 100, 2)
+    both = A.kl_to_standard_normal(jnp.stack([b[0], a]), jnp.stack([lp[0], jnp.zeros(100)]))
+    assert np.isfinite(float(both[0])) and np.isnan(float(both[1]))
+    assert float(A.mean_kl_to_standard_normal(jnp.stack([b[0], a]), jnp.stack([lp[0], jnp.zeros(100)]))) == float(both[0])
+
+
+def test_kl_of_a_gaussian_with_a_tiny_sigma():
+    # log sigma's floor is -20 (nfsac_jax/policy.py): a Gaussian with sigma = 1e-8 in one dimension
+    # still reads 0 where float32 resolves its samples (around a mean of 1e-3; a floor of 1e-6 on
+    # the std read +log(1e-6 / 1e-8) = 4.6 nats here), and NaN where it cannot (around a mean of 7,
+    # whose float32 spacing is 5e-7: every sample is the same float)
+    rng = np.random.default_rng(15)
+    n = 2000
+    sd = np.array([1e-8, 1.0])
+    eps = rng.normal(size=(2, n, 2))
+    lp = np.sum(-0.5 * eps**2 - 0.5 * math.log(2 * math.pi) - np.log(sd), -1)
+    a = (np.array([[[1e-3, 0.0]], [[7.0, 0.0]]]) + sd * eps).astype(np.float32)
+    kl = np.asarray(A.kl_to_standard_normal(a, lp.astype(np.float32)))
+    assert abs(kl[0]) < 0.01, kl
+    assert np.isnan(kl[1]), kl
 
 
 # ------------------------------------------------------------------------------------------------
