@@ -416,13 +416,19 @@ def test_results_core_table_is_what_the_archived_runs_say(tmp_path):
             built[cells[0]] = (cells[1], cells[2], cells[4])  # SAC, SAC-NF, Brax SAC
     number = lambda cell: re.match(r"(\d+)(?: \+- (\d+))?", cell.replace("*", "").replace(",", "")).groups()  # noqa: E731
     lines = open(os.path.join(docs, "RESULTS.md")).read().splitlines()
-    head = next(i for i, line in enumerate(lines) if line.startswith("| task | ours SAC | ours SAC-NF"))
-    stated = {}
-    for line in lines[head + 2:]:
-        if not line.startswith("|"):
-            break
-        cells = [c.strip() for c in line.strip("|").split("|")]
-        stated[cells[0]] = cells[1:4]
+
+    def results_table(header):
+        """The rows of RESULTS.md's table whose header line starts with `header`: first cell -> cells."""
+        head = next(i for i, line in enumerate(lines) if line.startswith(header))
+        rows = {}
+        for line in lines[head + 2:]:
+            if not line.startswith("|"):
+                break
+            cells = [c.strip() for c in line.strip("|").split("|")]
+            rows[cells[0]] = cells[1:]
+        return rows
+
+    stated = {task: cells[:3] for task, cells in results_table("| task | ours SAC | ours SAC-NF").items()}
     assert set(stated) == {"hopper", "walker2d", "halfcheetah", "ant"}
     for task, cells in stated.items():
         assert [number(c) for c in cells] == [number(c) for c in built[task]], (task, cells, built[task])
@@ -432,13 +438,7 @@ def test_results_core_table_is_what_the_archived_runs_say(tmp_path):
     assert re.fullmatch(r"\d+ \+- \d+", built["humanoid_rllab"][1]), built["humanoid_rllab"]  # 3M steps: final
     # the rest of the paper's humanoid rows: the docs' table states what the archived runs say, a cell
     # not run as "-", an unfinished one with the same steps
-    head = next(i for i, line in enumerate(lines) if line.startswith("| task | steps | ours SAC | ours SAC-NF | paper"))
-    rest = {}
-    for line in lines[head + 2:]:
-        if not line.startswith("|"):
-            break
-        cells = [c.strip() for c in line.strip("|").split("|")]
-        rest[cells[0]] = cells[2:4]
+    rest = {task: cells[1:3] for task, cells in results_table("| task | steps | ours SAC | ours SAC-NF | paper").items()}
     assert set(rest) == {"humanoid", "humanoid_rllab"}
     for task, cells in rest.items():
         for stated_cell, built_cell in zip(cells, built[task][:2]):
