@@ -283,8 +283,9 @@ def _cmd_analyse(args) -> int:
             return _bad(f"seeds: {wrong[0]} is not a seed of this run; allowed: 0 to {cfg.seeds - 1}")
     from nfsac_jax.shape import analyse_run, not_analysable
 
-    if not_analysable(cfg.algo):  # a TD3 run
-        return _bad(not_analysable(cfg.algo))
+    why = not_analysable(cfg.algo)  # a TD3 run
+    if why:
+        return _bad(why)
 
     result = analyse_run(args.run, seeds=seeds, n_gap_states=args.gap_states, n_gap_actions=args.gap_actions,
                          n_kl_states=args.kl_states, n_kl_samples=args.kl_samples)

@@ -321,7 +321,7 @@ def _train(cfg, meta, resume, overwrite, hp, fns, train_envs, eval_envs, progres
             state, action, obs, done_returns = advance(fns, train_envs, state, obs, action)
             for s, f in enumerate(done_returns):
                 finished[s].extend(f)
-        analyse = fns.hp.program.analyses and (done_steps + cfg.eval_every) // cfg.analysis_every > done_steps // cfg.analysis_every
+        analyse = bool(fns.hp.program.analyse_now(done_steps + cfg.eval_every))  # the compiled runner's rule, on the host
         state, m = fns.segment_end(state, analyse)
         m = jax.device_get(m)
         timing["train_s"] += time.perf_counter() - t_train
