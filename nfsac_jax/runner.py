@@ -253,9 +253,12 @@ def _agent_fields(cfg: Config) -> list:
 
 def rows_from_metrics(m: dict, cfg: Config, wall_s: float, agents=None) -> list:
     """One row per agent; `agents` (`_agent_fields`) adds the swept columns, None: a plain run.
-    Cells with no value are empty: `v_loss` without a V critic, the training metrics of a segment
-    without an update, `train_return` of a segment in which no training episode ended."""
+    Cells with no value are empty: `v_loss` without a V critic, `alpha` and `entropy` of TD3 (a
+    deterministic actor has neither; its program returns placeholder zeros), the training metrics of
+    a segment without an update, `train_return` of a segment in which no training episode ended."""
     unused = () if cfg.critic == "v" else ("v_loss",)
+    if cfg.algo == "td3":
+        unused += ("alpha", "entropy")
     rows = []
     for a in range(len(agents) if agents else cfg.seeds):
         seed, point = (agents[a][0], sweep_lib.row_point(agents[a][1])) if agents else (a, {})

@@ -108,10 +108,10 @@ def test_training_kl_metric_and_analyse_command(tmp_path, capsys):
     assert len(err.strip().splitlines()) == 1 and "not a run config (policy_params: unknown config field" in err
 
 
-def test_td3_runs_have_no_shape_kl_and_analyse_refuses_them(tmp_path, capsys):
+def test_td3_runs_have_no_shape_kl_entropy_or_alpha_and_analyse_refuses_them(tmp_path, capsys):
     # TD3 acts with its deterministic action and never trains its Gaussian head: the in-training
-    # KL is not computed (the column stays empty where a SAC run has a value) and `nfsac analyse`
-    # refuses the run with one line, writing nothing
+    # KL is not computed (the column stays empty where a SAC run has a value), its entropy and alpha
+    # cells stay empty too, and `nfsac analyse` refuses the run with one line, writing nothing
     out = str(tmp_path / "td3")
     argv = [a for a in TINY if a != "--quiet"]
     argv[argv.index("four_goals-sacnf")] = "four_goals-sac"
@@ -119,6 +119,8 @@ def test_td3_runs_have_no_shape_kl_and_analyse_refuses_them(tmp_path, capsys):
     rows = list(csv.DictReader(open(os.path.join(out, "metrics.csv"))))
     assert {int(r["env_steps"]) for r in rows} == {100, 200} and all(r["kl_to_gaussian"] == "" for r in rows)
     assert all(np.isfinite(float(r["q_loss"])) for r in rows)
+    # nor an entropy or a temperature: empty, not the 0.0 placeholders the program returns
+    assert all(r["alpha"] == "" and r["entropy"] == "" for r in rows)
     capsys.readouterr()
     assert main(["analyse", out]) == 2
     err = capsys.readouterr().err.strip().splitlines()
