@@ -24,6 +24,7 @@ from nfsac_jax import replay as replay_lib
 from nfsac_jax.config import Config, validate
 from nfsac_jax.networks import Critics
 from nfsac_jax.policy import make_policy
+from nfsac_jax.shape import not_analysable
 
 # Continuous hyperparameters that may be traced inputs of the compiled program (a sweep vmaps them
 # like seeds; see HParams). Structural fields (policy, flows, sizes, num_envs, batch) stay static.
@@ -148,10 +149,10 @@ class Program:
         self.critics = Critics(cfg.critic_hidden)
         self.tx = make_optimizer(cfg)
         self.target_entropy = -float(self.act_size) if cfg.target_entropy is None else float(cfg.target_entropy)
-        # the in-training shape KL (analysis_every): SAC only. TD3 acts with its deterministic action
-        # (plus fixed exploration noise) and never trains its Gaussian head, whose samples are
-        # Gaussian by construction: a KL of them would read ~0 and say nothing of the policy
-        self.analyses = cfg.analysis_every > 0 and cfg.algo == "sac"
+        # the in-training shape KL (analysis_every): only where the shape analysis applies
+        # (shape.not_analysable: not TD3, which acts with its deterministic action plus fixed noise and
+        # never trains its Gaussian head; a KL of those Gaussian samples would read ~0 and say nothing)
+        self.analyses = cfg.analysis_every > 0 and not_analysable(cfg.algo) is None
 
     # ------------------------------------------------------------ hyperparameters
     def hparams(self, cfg: Config | None = None) -> HParams:
