@@ -26,7 +26,7 @@ import numpy as np
 STATES, SAMPLES = 100, 20_000
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from kl_states import _pick  # noqa: E402  (the same choice of states as docs/kl_states.py)
+from kl_states import _pick, run_script  # noqa: E402  (the same choice of states, the same command line)
 
 
 def kl_parts(run_dir: str) -> list[dict]:
@@ -66,16 +66,8 @@ def kl_parts(run_dir: str) -> list[dict]:
 
 
 def main(argv) -> int:
-    if len(argv) != 1:
-        raise SystemExit(__doc__)
-    try:
-        rows = kl_parts(argv[0])
-    except (FileNotFoundError, ValueError) as err:  # not a run folder: one line, as the CLI says it
-        raise SystemExit(str(err)) from None
-    for r in rows:
-        print(f"seed {r['seed']} ({r['states']} states): KL {r['kl']:.4f} = correlation {r['correlation']:.4f}"
-              f" + shape {r['shape']:.4f}")
-    return 0
+    return run_script(argv, __doc__, kl_parts, lambda r: f"seed {r['seed']} ({r['states']} states): KL {r['kl']:.4f}"
+                      f" = correlation {r['correlation']:.4f} + shape {r['shape']:.4f}")
 
 
 if __name__ == "__main__":

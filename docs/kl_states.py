@@ -75,17 +75,24 @@ def kl_by_states(run_dir: str) -> list[dict]:
     return out
 
 
-def main(argv) -> int:
+def run_script(argv, usage: str, measure, line) -> int:
+    """`python docs/SCRIPT.py RUN_DIR`: measure(RUN_DIR) -> rows, one printed line(row) each; a bad
+    argument or folder exits with one line (docs/kl_parts.py runs the same way)."""
     if len(argv) != 1:
-        raise SystemExit(__doc__)
+        raise SystemExit(usage)
     try:
-        rows = kl_by_states(argv[0])
+        rows = measure(argv[0])
     except (FileNotFoundError, ValueError) as err:  # not a run folder: one line, as the CLI says it
         raise SystemExit(str(err)) from None
     for r in rows:
-        print(f"seed {r['seed']}: " + ", ".join(f"{k.replace('_', ' ')} ({r['states'][k]} states) {r[k]:.4f}"
-                                            for k in ("own_deterministic", "own_stochastic", "random_actions")))
+        print(line(r))
     return 0
+
+
+def main(argv) -> int:
+    return run_script(argv, __doc__, kl_by_states, lambda r: f"seed {r['seed']}: " + ", ".join(
+        f"{k.replace('_', ' ')} ({r['states'][k]} states) {r[k]:.4f}"
+        for k in ("own_deterministic", "own_stochastic", "random_actions")))
 
 
 if __name__ == "__main__":
