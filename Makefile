@@ -40,7 +40,7 @@ help:
 	@echo "make pybullet TASK=pybullet_flagrun        Gaussian, radial, planar, IAF on a PyBullet analog (runs/pybullet/)"
 	@echo "make ablation TASK=hopper                  SAC-NF conditional vs average base (runs/ablation/)"
 	@echo "make table-mujoco (table-sparse, table-pybullet, table-ablation, tables)  tables from runs/"
-	@echo "make table-gpu-archive  docs/RESULTS.md's GPU table, curves and KL figures rebuilt from the CSVs archived in docs/gpu-*/ ($(ARCHIVE)/, default runs-archive/)"
+	@echo "make table-gpu-archive  docs/RESULTS.md's GPU tables (mujoco, sparse), curves and KL figures rebuilt from the CSVs archived in docs/gpu-*/ ($(ARCHIVE)/, default runs-archive/)"
 	@echo "make curves        learning curves (mean over seeds, Savitzky-Golay window 7) of every task in runs/"
 	@echo "make bench-gpu     nfsac bench gpu: ours vs Brax SAC and rejax SAC on MJX hopper (needs a GPU)"
 	@echo "make clean         remove .venv and caches (runs/ is kept)"

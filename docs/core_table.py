@@ -1,6 +1,7 @@
 """The core table of docs/RESULTS.md ("MuJoCo at the `gpu` protocol"), rebuilt from the per-run files
 archived under docs/gpu-*/, so that a reader can check every cell against the runs' own rows; and
-the humanoid and rllab humanoid rows of the same `nfsac table mujoco` (the rest of the paper) as their runs come back.
+the humanoid and rllab humanoid rows of the same `nfsac table mujoco` and the sparse table (`nfsac
+table sparse`; the rest of the paper) as their runs come back.
 
     python docs/core_table.py OUT        (make table-gpu-archive: OUT = runs-archive)
 
@@ -8,8 +9,8 @@ CELLS below names the archived CSV of each cell (several for Brax's SAC, whose s
 separate processes). This writes OUT/table/ (one run folder per cell,
 by docs/rebuild_runs.py; Brax's seeds rebuilt in OUT/parts/ and merged as `nfsac brax-sac --merge`
 merges them; the in-training KL of the runs measured before its bias correction corrected, see
-KL_BEFORE_BIAS_FIX), then runs `nfsac table mujoco OUT/table --protocol gpu --out OUT` (the table printed and
-written to OUT/table_mujoco.md/.csv).
+KL_BEFORE_BIAS_FIX), then runs `nfsac table T OUT/table --protocol gpu --out OUT` for each T of TABLES (each table
+printed and written to OUT/table_T.md/.csv; a cell with no archived run is "-").
 Not part of the library; tests/test_tables.py checks that the table in docs/RESULTS.md says what
 this prints. An OUT folder that exists exits with a one-line error and code 2 (nothing overwritten).
 """
@@ -45,7 +46,13 @@ CELLS = {
     "humanoid-sac-gpu": ["gpu-2026-12-24g/humanoid-sac-gpu.partial-993k.csv"],
     "humanoid-sacnf-gpu": ["gpu-2026-12-25/humanoid-sacnf-gpu.csv"],
     "humanoid_rllab-sacnf-gpu": ["gpu-2026-12-25b/humanoid_rllab-sacnf-gpu.csv"],  # 3M steps
+    # the sparse table (issue 18)
+    "sparse_humanoid-sac-gpu": ["gpu-2026-12-25c/sparse_humanoid-sac-gpu.csv"],
+    "sparse_humanoid-td3-gpu": ["gpu-2026-12-25c/sparse_humanoid-td3-gpu.csv"],
 }
+
+# the `nfsac table` tables built from the cells above
+TABLES = ("mujoco", "sparse")
 
 
 # Cells whose archived `kl_to_gaussian` column was logged before the KL's finite-sample bias was added
@@ -125,7 +132,11 @@ def main(argv) -> int:
     from nfsac_jax.cli import main as nfsac
 
     build(out)
-    return nfsac(["table", "mujoco", os.path.join(out, "table"), "--protocol", "gpu", "--out", out])
+    for table in TABLES:
+        rc = nfsac(["table", table, os.path.join(out, "table"), "--protocol", "gpu", "--out", out])
+        if rc:
+            return rc
+    return 0
 
 
 if __name__ == "__main__":

@@ -448,6 +448,21 @@ def test_results_core_table_is_what_the_archived_runs_say(tmp_path):
                 assert number(stated_cell) == number(built_cell), (task, stated_cell, built_cell)
                 assert stated_cell.endswith(")") == built_cell.endswith(")"), (task, stated_cell, built_cell)
     assert rest["humanoid"][0].endswith("(unfinished: 993k steps, evaluated to 922k)")
+    # the sparse table (table_sparse.md: SAC, SAC-NF, TD3) says what the archived sparse runs say
+    sparse = {}
+    for line in (tmp_path / "x" / "table_sparse.md").read_text().splitlines()[2:]:
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        if len(cells) > 3:
+            sparse[cells[0]] = cells[1:4]
+    stated = {task: cells[1:4] for task, cells in results_table("| task | steps | ours SAC | ours SAC-NF | ours TD3").items()}
+    assert set(stated) == set(sparse) == {"sparse_halfcheetah", "sparse_humanoid"}
+    for task, cells in stated.items():
+        for stated_cell, built_cell in zip(cells, sparse[task]):
+            if built_cell == "-":
+                assert stated_cell.startswith("- "), (task, stated_cell)
+            else:
+                assert number(stated_cell) == number(built_cell), (task, stated_cell, built_cell)
+    assert sparse["sparse_humanoid"][0] != "-" and sparse["sparse_humanoid"][2] != "-"
     # the KL of runs logged before its bias correction is rebuilt corrected (d c(n) added), the later
     # runs' as logged: the Gaussian controls then read 0 in expectation, as the corrected estimator does
     import csv
