@@ -1,8 +1,8 @@
-"""Does a trained policy walk, run or stand? The final policy of every seed of an ant, rllab humanoid
-or sparse humanoid run, rolled out deterministically on its MJX task: its return, episode length, forward speed and the
-share of its steps inside the healthy z-range. The measurement behind docs/RESULTS.md's "Ant" reading
-(a return near 1,000 is an ant that stands: its healthy reward of 1 per step) and its check of the
-rllab humanoid's return (its reward is the COM's x-velocity plus 0.2 per step, less small costs, so
+"""Does a trained policy walk, run or stand? The final policy of every seed of an ant, rllab
+humanoid or sparse humanoid run, rolled out deterministically on its MJX task: its return, episode
+length, forward speed and the share of its steps inside the healthy z-range. The measurement
+behind docs/RESULTS.md's "Ant" reading (a return near 1,000 is an ant that stands: its healthy
+reward of 1 per step) and its check of the rllab humanoid's return (its reward is the COM's x-velocity plus 0.2 per step, less small costs, so
 return / length - 0.2 should be about the speed measured here from the COM's path), and of the
 sparse humanoid's (1 per step while the COM is 0.6 m or more from x = 0: a return near the episode's
 length is a humanoid that got there fast and stayed up; the root's x-velocity says which way it went).
@@ -16,8 +16,9 @@ length is a humanoid that got there fast and stayed up; the root's x-velocity sa
 One line per seed, then the seeds' mean. Speed, averaged over the steps before the episode ended:
 on the ants the torso's x-velocity (qvel[0], the observation's 14th entry); on the rllab humanoid
 the x-velocity of the centre of mass, from its position (the observation's last 3 entries) one
-step apart; on the sparse humanoid the root's x-velocity (qvel[0], the observation's 23rd entry). Not part of the library; on the 2-core CPU a 5-seed run takes under a minute (one
-compile, then 1,000 MJX steps per seed).
+step apart; on the sparse humanoid the root's x-velocity (qvel[0], the observation's 23rd entry).
+Not part of the library; on the 2-core CPU a 5-seed run takes under a minute (one compile, then
+1,000 MJX steps per seed).
 """
 from __future__ import annotations
 
@@ -26,12 +27,13 @@ import sys
 import numpy as np
 
 ANT_TASKS = ("ant", "ant_no_termination")
-VX = 13  # the ant's observation: qpos[2:] (z, orientation, 8 joints: 13 values), then qvel (x-velocity first)
 
 
-def _ant(obs, dt):
-    """(x-velocity [n, T], torso z [n, T]) after each step, from an ant's observations [n, T+1, o]."""
-    return obs[:, 1:, VX], obs[:, 1:, 0]
+def _root(vx: int):
+    """Speed and height of a Brax task whose observation starts with qpos[2:] (root z first) and has
+    the root's x-velocity (qvel[0]) at index `vx`: (x-velocity [n, T], root z [n, T]) after each step,
+    from observations [n, T+1, o]."""
+    return lambda obs, dt: (obs[:, 1:, vx], obs[:, 1:, 0])
 
 
 def _humanoid_rllab(obs, dt):
@@ -40,18 +42,11 @@ def _humanoid_rllab(obs, dt):
     return np.diff(obs[:, :, -3], axis=1) / dt, obs[:, 1:, 2]
 
 
-HUMANOID_VX = 22  # Brax's humanoid observation: qpos[2:] (22 values: z first), then qvel (x-velocity first)
-
-
-def _humanoid(obs, dt):
-    """(the root's x-velocity, its z) after each step, from a Brax humanoid's observations."""
-    return obs[:, 1:, HUMANOID_VX], obs[:, 1:, 0]
-
-
 # a run's task -> (the tasks its policy may be rolled out on, speed and height from the observations)
-FAMILIES = {"ant": (ANT_TASKS, _ant), "ant_no_termination": (ANT_TASKS, _ant),
+# (qvel[0] follows qpos[2:]: 13 values on the ant (z, orientation, 8 joints), 22 on Brax's humanoid)
+FAMILIES = {"ant": (ANT_TASKS, _root(13)), "ant_no_termination": (ANT_TASKS, _root(13)),
             "humanoid_rllab": (("humanoid_rllab",), _humanoid_rllab),
-            "sparse_humanoid": (("sparse_humanoid",), _humanoid)}
+            "sparse_humanoid": (("sparse_humanoid",), _root(22))}
 
 
 def gait(run_dir: str, task: str | None = None, episodes: int = 2) -> list[dict]:

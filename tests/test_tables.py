@@ -409,17 +409,12 @@ def test_results_core_table_is_what_the_archived_runs_say(tmp_path):
     spec.loader.exec_module(core_table)
     assert core_table.main([str(tmp_path / "x")]) == 0
     assert core_table.main([str(tmp_path / "x")]) == 2  # an existing OUT is refused, not overwritten
-    built = {}
-    for line in (tmp_path / "x" / "table_mujoco.md").read_text().splitlines()[2:]:
-        cells = [c.strip() for c in line.strip("|").split("|")]
-        if len(cells) > 4:
-            built[cells[0]] = (cells[1], cells[2], cells[4])  # SAC, SAC-NF, Brax SAC
     number = lambda cell: re.match(r"(\d+)(?: \+- (\d+))?", cell.replace("*", "").replace(",", "")).groups()  # noqa: E731
-    lines = open(os.path.join(docs, "RESULTS.md")).read().splitlines()
 
-    def results_table(header):
-        """The rows of RESULTS.md's table whose header line starts with `header`: first cell -> cells."""
-        head = next(i for i, line in enumerate(lines) if line.startswith(header))
+    def markdown_table(lines, header=None):
+        """The rows of the Markdown table in `lines` (its first, or the first whose header line starts
+        with `header`): first cell -> the other cells."""
+        head = next(i for i, line in enumerate(lines) if line.startswith(header or "|"))
         rows = {}
         for line in lines[head + 2:]:
             if not line.startswith("|"):
@@ -427,6 +422,27 @@ def test_results_core_table_is_what_the_archived_runs_say(tmp_path):
             cells = [c.strip() for c in line.strip("|").split("|")]
             rows[cells[0]] = cells[1:]
         return rows
+
+    def built_table(name):
+        return markdown_table((tmp_path / "x" / f"table_{name}.md").read_text().splitlines())
+
+    lines = open(os.path.join(docs, "RESULTS.md")).read().splitlines()
+    results_table = lambda header: markdown_table(lines, header)  # noqa: E731
+
+    def assert_stated(stated, built):
+        """Each cell the docs state is the rebuilt one: a cell not run as "- (...)", else the same
+        mean +- std, marked (unfinished, ...) exactly where the rebuilt one is."""
+        assert set(stated) == set(built), (set(stated), set(built))
+        for task, cells in stated.items():
+            assert len(cells) == len(built[task]), (task, cells, built[task])
+            for stated_cell, built_cell in zip(cells, built[task]):
+                if built_cell == "-":
+                    assert stated_cell.startswith("- "), (task, stated_cell)
+                else:
+                    assert number(stated_cell) == number(built_cell), (task, stated_cell, built_cell)
+                    assert stated_cell.endswith(")") == built_cell.endswith(")"), (task, stated_cell, built_cell)
+
+    built = {task: (c[0], c[1], c[3]) for task, c in built_table("mujoco").items()}  # SAC, SAC-NF, Brax SAC
 
     stated = {task: cells[:3] for task, cells in results_table("| task | ours SAC | ours SAC-NF").items()}
     assert set(stated) == {"hopper", "walker2d", "halfcheetah", "ant"}
@@ -440,28 +456,13 @@ def test_results_core_table_is_what_the_archived_runs_say(tmp_path):
     # not run as "-", an unfinished one with the same steps
     rest = {task: cells[1:3] for task, cells in results_table("| task | steps | ours SAC | ours SAC-NF | paper").items()}
     assert set(rest) == {"humanoid", "humanoid_rllab"}
-    for task, cells in rest.items():
-        for stated_cell, built_cell in zip(cells, built[task][:2]):
-            if built_cell == "-":
-                assert stated_cell.startswith("- "), (task, stated_cell)
-            else:
-                assert number(stated_cell) == number(built_cell), (task, stated_cell, built_cell)
-                assert stated_cell.endswith(")") == built_cell.endswith(")"), (task, stated_cell, built_cell)
+    assert_stated(rest, {task: built[task][:2] for task in rest})
     assert rest["humanoid"][0].endswith("(unfinished: 993k steps, evaluated to 922k)")
     # the sparse table (table_sparse.md: SAC, SAC-NF, TD3) says what the archived sparse runs say
-    sparse = {}
-    for line in (tmp_path / "x" / "table_sparse.md").read_text().splitlines()[2:]:
-        cells = [c.strip() for c in line.strip("|").split("|")]
-        if len(cells) > 3:
-            sparse[cells[0]] = cells[1:4]
+    sparse = {task: c[:3] for task, c in built_table("sparse").items()}
     stated = {task: cells[1:4] for task, cells in results_table("| task | steps | ours SAC | ours SAC-NF | ours TD3").items()}
-    assert set(stated) == set(sparse) == {"sparse_halfcheetah", "sparse_humanoid"}
-    for task, cells in stated.items():
-        for stated_cell, built_cell in zip(cells, sparse[task]):
-            if built_cell == "-":
-                assert stated_cell.startswith("- "), (task, stated_cell)
-            else:
-                assert number(stated_cell) == number(built_cell), (task, stated_cell, built_cell)
+    assert set(stated) == {"sparse_halfcheetah", "sparse_humanoid"}
+    assert_stated(stated, sparse)
     assert sparse["sparse_humanoid"][0] != "-" and sparse["sparse_humanoid"][2] != "-"
     # the KL of runs logged before its bias correction is rebuilt corrected (d c(n) added), the later
     # runs' as logged: the Gaussian controls then read 0 in expectation, as the corrected estimator does
