@@ -69,6 +69,18 @@ def test_largest_difference_compares_integers_exactly_and_floats_from_1_up():
     assert not _largest_difference(a, a + a)["integer_columns_equal"]
 
 
+def test_targets_are_read_from_the_rows_of_several_devices_and_are_null_on_one():
+    from nfsac_jax.bench.scale import targets
+
+    one = {"vs_linear": 1.0, "compile_vs_1": 1.0}
+    # a one-GPU machine times the baseline row alone: the targets are not measured, not failed
+    assert list(targets({"1": one}).values()) == [None, None]
+    rows = {"1": one, "2": {"vs_linear": 0.95, "compile_vs_1": 1.1}, "4": {"vs_linear": 0.91, "compile_vs_1": 1.3}}
+    assert list(targets(rows).values()) == [True, False]
+    rows["4"] = {"vs_linear": 0.85, "compile_vs_1": 1.0}
+    assert list(targets(rows).values()) == [False, True]
+
+
 def test_bench_scale_refuses_bad_counts(tmp_path, capsys):
     from nfsac_jax.bench import main as bench
 

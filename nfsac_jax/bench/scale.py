@@ -7,7 +7,8 @@ time (its compile timed alone), run once untimed (at the `gpu` presets: the star
 segment in interleaved rounds, so the device counts are measured side by side in one process.
 Reported per N: median seconds per segment, aggregate environment steps per second, its ratio to N
 times the one-device figure (`vs_linear`) and the compile time against one device's; then the
-issue's targets (throughput >= 0.9 x N x one device, compile within 20% of one device's).
+issue's targets (throughput >= 0.9 x N x one device, compile within 20% of one device's; null
+where only one device was timed).
 
 --check-seeds S (0: none) also trains a plain run of --check-preset (default hopper-sacnf-gpu, SAC-NF)
 for --check-steps (default: two segments of --check-eval-every steps), once on one device and once sharded over the most devices of the list (S must
@@ -205,11 +206,19 @@ def _time(cfgs: dict, segments: int, rounds: int, out: dict, write) -> dict:
         rate = r["steps"] / med
         out["rows"][str(n)].update(s_per_segment=med, env_steps_per_s=rate, vs_linear=rate / (n * base_rate),
                                    finite=r["finite"])
-    rows = [r for key, r in out["rows"].items() if key != "1"]
-    out["targets"] = {
-        f"throughput >= {TARGET_THROUGHPUT} x N x one device": bool(rows) and all(
-            r["vs_linear"] >= TARGET_THROUGHPUT for r in rows),
-        f"compile <= {TARGET_COMPILE} x one device": bool(rows) and all(r["compile_vs_1"] <= TARGET_COMPILE for r in rows),
-    }
+    out["targets"] = targets(out["rows"])
     write()
     return runs
+
+
+def targets(rows: dict) -> dict:
+    """The issue's two targets read from the timed rows (device count -> row): each True or False
+    over every row of more than one device, or None (not measured) where only one device was timed,
+    as on a one-GPU machine, whose run gives the baseline row alone."""
+    several = [r for key, r in rows.items() if key != "1"]
+    return {
+        f"throughput >= {TARGET_THROUGHPUT} x N x one device":
+            all(r["vs_linear"] >= TARGET_THROUGHPUT for r in several) if several else None,
+        f"compile <= {TARGET_COMPILE} x one device":
+            all(r["compile_vs_1"] <= TARGET_COMPILE for r in several) if several else None,
+    }
