@@ -20,7 +20,7 @@ XLA_CACHE ?= $(RUNS)/.xla-cache
 TRAIN    := JAX_COMPILATION_CACHE_DIR=$(XLA_CACHE) JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=2 $(BIN)/nfsac train --quiet
 
 .PHONY: help install test test-fast demo toy figures bench bench-flows bench-update bench-gpu clean \
-        toy-grid mujoco mujoco-core brax-sac _preset sparse pybullet ablation table-mujoco table-sparse table-pybullet table-ablation tables table-gpu-archive curves
+        toy-grid mujoco mujoco-core brax-sac _preset sparse pybullet ablation shape table-mujoco table-sparse table-pybullet table-ablation table-shape tables table-gpu-archive curves
 
 help:
 	@echo "make install       create .venv and install nfsac-jax with [dev,bench,host,host-pybullet] (pinned, requirements.lock)"
@@ -39,8 +39,9 @@ help:
 	@echo "make sparse   TASK=sparse_humanoid         SAC, SAC-NF and TD3 on a sparse task (runs/sparse/)"
 	@echo "make pybullet TASK=pybullet_flagrun        Gaussian, radial, planar, IAF on a PyBullet analog (runs/pybullet/)"
 	@echo "make ablation TASK=hopper                  SAC-NF conditional vs average base (runs/ablation/)"
-	@echo "make table-mujoco (table-sparse, table-pybullet, table-ablation, tables)  tables from runs/"
-	@echo "make table-gpu-archive  docs/RESULTS.md's GPU tables (mujoco, sparse), curves and KL figures rebuilt from the CSVs archived in docs/gpu-*/ ($(ARCHIVE)/, default runs-archive/)"
+	@echo "make shape   PROTOCOL=gpu                  nfsac analyse on SAC-NF and SAC of ant, walker2d, humanoid_rllab (runs/mujoco/)"
+	@echo "make table-mujoco (table-sparse, table-pybullet, table-ablation, table-shape, tables)  tables from runs/"
+	@echo "make table-gpu-archive  docs/RESULTS.md's GPU tables (mujoco, sparse, shape), curves and KL figures rebuilt from the CSVs archived in docs/gpu-*/ ($(ARCHIVE)/, default runs-archive/)"
 	@echo "make curves        learning curves (mean over seeds, Savitzky-Golay window 7) of every task in runs/"
 	@echo "make bench-gpu     nfsac bench gpu: ours vs Brax SAC and rejax SAC on MJX hopper (needs a GPU)"
 	@echo "make clean         remove .venv and caches (runs/ is kept)"
@@ -149,11 +150,19 @@ ablation: $(STAMP)
 	$(call run_preset,ablation,ablation_$(TASK),conditional)
 	$(call run_preset,ablation,ablation_$(TASK),average)
 
+# The shape table's analyses: `nfsac analyse` on the SAC-NF run and its Gaussian SAC control of each of
+# the paper's three shape tasks (from `make mujoco`); a run that is not there is named and skipped.
+SHAPE_TASKS ?= ant walker2d humanoid_rllab
+shape: $(STAMP)
+	@for t in $(SHAPE_TASKS); do for a in sacnf sac; do d=$(RUNS)/mujoco/$$t-$$a-$(PROTOCOL); \
+	  if [ -f $$d/policy.msgpack ]; then $(BIN)/nfsac analyse $$d || exit 1; \
+	  else echo "shape: no trained run in $$d (make mujoco TASK=$$t PROTOCOL=$(PROTOCOL)); skipped"; fi; done; done
+
 # (explicit targets: make skips pattern rules for .PHONY names)
-table-mujoco table-sparse table-pybullet table-ablation: $(STAMP)
+table-mujoco table-sparse table-pybullet table-ablation table-shape: $(STAMP)
 	$(BIN)/nfsac table $(@:table-%=%) $(RUNS) --protocol $(PROTOCOL) --out $(RUNS)
 
-tables: table-mujoco table-sparse table-pybullet table-ablation
+tables: table-mujoco table-sparse table-pybullet table-ablation table-shape
 
 # The core GPU table of docs/RESULTS.md from the per-run CSVs archived under docs/gpu-*/ (docs/core_table.py
 # names each cell's files); a fresh $(ARCHIVE)/ each time, outside runs/ so that `make table-mujoco`

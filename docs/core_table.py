@@ -1,7 +1,8 @@
 """The core table of docs/RESULTS.md ("MuJoCo at the `gpu` protocol"), rebuilt from the per-run files
 archived under docs/gpu-*/, so that a reader can check every cell against the runs' own rows; and
-the humanoid and rllab humanoid rows of the same `nfsac table mujoco` and the sparse table (`nfsac
-table sparse`; the rest of the paper) as their runs come back.
+the humanoid and rllab humanoid rows of the same `nfsac table mujoco`, the sparse table (`nfsac
+table sparse`; the rest of the paper) as their runs come back, and the shape table (`nfsac table
+shape`, from the archived `{preset}.analysis.json` that docs/rebuild_runs.py puts in each folder).
 
     python docs/core_table.py OUT        (make table-gpu-archive: OUT = runs-archive)
 
@@ -45,6 +46,7 @@ CELLS = {
     # the rest of the paper's mujoco table (issue 18); SAC stopped by the device budget one segment short of 1M
     "humanoid-sac-gpu": ["gpu-2026-12-24g/humanoid-sac-gpu.partial-993k.csv"],
     "humanoid-sacnf-gpu": ["gpu-2026-12-25/humanoid-sacnf-gpu.csv"],
+    "humanoid_rllab-sac-gpu": ["gpu-2026-12-25d/humanoid_rllab-sac-gpu.csv"],  # 3M steps
     "humanoid_rllab-sacnf-gpu": ["gpu-2026-12-25b/humanoid_rllab-sacnf-gpu.csv"],  # 3M steps
     # the sparse table (issue 18)
     "sparse_humanoid-sac-gpu": ["gpu-2026-12-25c/sparse_humanoid-sac-gpu.csv"],
@@ -52,7 +54,7 @@ CELLS = {
 }
 
 # the `nfsac table` tables built from the cells above
-TABLES = ("mujoco", "sparse")
+TABLES = ("mujoco", "sparse", "shape")
 
 
 # Cells whose archived `kl_to_gaussian` column was logged before the KL's finite-sample bias was added

@@ -12,6 +12,8 @@ stopped at N thousand steps), this writes OUT/{preset}/ with
 - metrics.csv: the archived file;
 - policy.msgpack: `{preset}.policy.msgpack` beside the CSV if it was archived (then `nfsac analyse`
   and `nfsac_jax.load` work on the folder);
+- analysis.json: `{preset}.analysis.json` beside the CSV if it was archived (the run's `nfsac
+  analyse`, which `nfsac table shape` reads);
 - summary.json: `{preset}.summary.json` beside the CSV if it was archived, else
   `tables.summary_from_metrics` (`runner.summarize` over the CSV's rows, as the run itself does),
   with the wall time WALL_S if given (else NaN) and the preset's `policy_params`; none for a partial
@@ -88,6 +90,8 @@ def rebuild(out: str, csv_path: str, wall_s: float = math.nan) -> str:
         return folder  # no summary: the table reads the unfinished run's metrics.csv
     if os.path.exists(stem + ".policy.msgpack"):
         shutil.copyfile(stem + ".policy.msgpack", os.path.join(folder, "policy.msgpack"))
+    if os.path.exists(stem + ".analysis.json"):  # after the policy: `nfsac table shape` reads it as current
+        shutil.copyfile(stem + ".analysis.json", os.path.join(folder, "analysis.json"))
     if os.path.exists(stem + ".summary.json"):
         shutil.copyfile(stem + ".summary.json", os.path.join(folder, "summary.json"))
     else:

@@ -2,7 +2,7 @@
 
     nfsac train  [--preset NAME] [--env NAME] [flags...]   train (flags override the preset)
     nfsac figure four_goals|pitfall|curves|kl RUN_DIR...   the paper's figures from run folders
-    nfsac table  mujoco|sparse|pybullet|ablation|toy [ROOT]  the paper's tables (toy: per-seed measures)
+    nfsac table  mujoco|sparse|pybullet|ablation|shape|toy [ROOT]  the paper's tables (toy: per-seed measures)
     nfsac analyse RUN_DIR                                 policy-shape analysis (gap statistic, moments, KL)
     nfsac brax-sac --task T --seeds N --out DIR           Brax's SAC on our task, as our run folder
     nfsac merge --out DIR PART...                         one run folder from runs of other seeds (--first-seed)
@@ -150,7 +150,8 @@ def build_parser() -> argparse.ArgumentParser:
     ana.add_argument("--kl-samples", type=int, default=500)
     ana.add_argument("--seeds", help="comma-separated seeds (default: all)")
     tab = sub.add_parser("table", help="collect run folders into one of the paper's tables (Markdown + CSV)")
-    tab.add_argument("name", help="mujoco | sparse | pybullet | ablation | toy (per-seed toy measures, ranked)")
+    tab.add_argument("name", help="mujoco | sparse | pybullet | ablation | shape (the policy-shape table, from "
+                     "each run's analysis.json) | toy (per-seed toy measures, ranked)")
     tab.add_argument("roots", nargs="*", default=["runs"], help="folders to scan for runs (default: runs)")
     tab.add_argument("--protocol", default="gpu", help="gpu | fast | paper")
     tab.add_argument("--out", help="folder for table_NAME.md / .csv (default: the first root)")
@@ -297,10 +298,13 @@ def _cmd_analyse(args) -> int:
 def _cmd_table(args) -> int:
     import os
 
-    from nfsac_jax.tables import build
+    from nfsac_jax import shape_table, tables
 
     try:
-        md, text, _ = build(args.name, args.roots, args.protocol)
+        if args.name == "shape":  # from the runs' analysis.json, not their returns
+            md, text, _ = shape_table.build(args.roots, args.protocol)
+        else:
+            md, text, _ = tables.build(args.name, args.roots, args.protocol)
     except ValueError as err:
         return _bad(str(err))
     out = args.out or args.roots[0]

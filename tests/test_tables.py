@@ -134,6 +134,48 @@ def test_table_command_and_curves_figure(tmp_path, capsys):
     assert main(["figure", "nope", a]) == 2
 
 
+def test_shape_table_reads_each_runs_analysis_beside_its_control_and_the_paper(tmp_path, capsys):
+    from nfsac_jax.shape_table import build as build_shape
+
+    root = str(tmp_path)
+
+    def analysed(preset, gap12, kurt, seeds=2):
+        d = fake_run(root, preset, [1000.0] * seeds, 40_000)
+        mean = {"gap_diff_k1_k2": gap12, "gap_diff_k1_k10": 2 * gap12, "skewness": -0.5, "excess_kurtosis": kurt}
+        json.dump({"mean": mean, "std_over_seeds": {k: 0.01 for k in mean}, "per_seed": [mean] * seeds},
+                  open(os.path.join(d, "analysis.json"), "w"))
+        return d
+
+    analysed("ant-sacnf-gpu", 7.0, -0.25)
+    analysed("ant-sac-gpu", 0.5, 0.0, seeds=3)
+    fake_run(root, "walker2d-sacnf-gpu", [1000.0], 5_000)  # trained, never analysed
+    stale = analysed("humanoid_rllab-sacnf-gpu", 3.0, -0.9)
+    with open(os.path.join(stale, "policy.msgpack"), "wb") as f:  # saved after its analysis
+        f.write(b"x")
+    os.utime(os.path.join(stale, "analysis.json"), (1, 1))
+    md, text, records = build_shape([root], "gpu")
+    rows = {tuple(c.strip() for c in line.strip("|").split("|")[:2]): line for line in md.splitlines()[2:8]}
+    assert rows["ant", "SAC-NF"] == ("| ant | SAC-NF | 7.000 +- 0.010 | 14.000 +- 0.010 | -0.500 +- 0.010 | "
+                                     "-0.250 +- 0.010 | 2 | 6.8 / 11.8 / -0.017 / -0.26 |")
+    assert "| 0.500 +- 0.010 | 1.000 +- 0.010 |" in rows["ant", "SAC"] and rows["ant", "SAC"].endswith("| 3 | gaps < 1 |")
+    assert f"- (not analysed: nfsac analyse {os.path.join(root, 'walker2d-sacnf-gpu')})" in rows["walker2d", "SAC-NF"]
+    assert rows["walker2d", "SAC"].startswith("| walker2d | SAC | - (no run) | - |")
+    assert "3.000 +- 0.010 (stale: the policy was saved after this analysis)" in rows["humanoid_rllab", "SAC-NF"]
+    rec = {(r["task"], r["policy"]): r for r in records}
+    assert rec["ant", "SAC"]["excess kurtosis_mean"] == 0.0 and rec["ant", "SAC"]["seeds"] == 3
+    assert text.splitlines()[0].startswith("policy,task,")
+    # the other protocols' runs are other cells; the command writes table_shape.md/.csv
+    assert "| ant | SAC-NF | - (no run) |" in build_shape([root], "fast")[0]
+    assert main(["table", "shape", root]) == 0
+    assert os.path.isfile(os.path.join(root, "table_shape.md")) and os.path.isfile(os.path.join(root, "table_shape.csv"))
+    capsys.readouterr()
+    assert main(["table", "shape", root, "--protocol", "slow"]) == 2
+    assert "protocol: got 'slow'; allowed:" in capsys.readouterr().err
+    json.dump({"gap": 1}, open(os.path.join(root, "ant-sac-gpu", "analysis.json"), "w"))  # not nfsac analyse's
+    assert main(["table", "shape", root]) == 2
+    assert "ant-sac-gpu/analysis.json is not an analysis.json of `nfsac analyse`" in capsys.readouterr().err
+
+
 def test_unfinished_run_is_read_from_metrics_and_marked(tmp_path):
     # a run stopped before its end has config.json and metrics.csv but no summary.json
     root = str(tmp_path)
@@ -464,6 +506,12 @@ def test_results_core_table_is_what_the_archived_runs_say(tmp_path):
     assert set(stated) == {"sparse_halfcheetah", "sparse_humanoid"}
     assert_stated(stated, sparse)
     assert sparse["sparse_humanoid"][0] != "-" and sparse["sparse_humanoid"][2] != "-"
+    # the shape table (table_shape.md, from the archived analysis.json of each SAC-NF run and its SAC
+    # control) stands in the docs line for line, every cell analysed
+    shape = (tmp_path / "x" / "table_shape.md").read_text().splitlines()[:8]
+    assert len(shape) == 8 and not any("- (" in line for line in shape), shape
+    start = lines.index(shape[0])
+    assert lines[start:start + 8] == shape
     # the KL of runs logged before its bias correction is rebuilt corrected (d c(n) added), the later
     # runs' as logged: the Gaussian controls then read 0 in expectation, as the corrected estimator does
     import csv
