@@ -79,6 +79,11 @@
 #                 The rllab humanoid SAC-NF (train --quiet --keep 0 --preset humanoid_rllab-sacnf-gpu, 3M
 #                 steps; one H100, 2026-12-25): 1,214 s from process start, over `seq 570`, `monitor
 #                 585` and `monitor 240` (done 50 s into it), when the machine comes at the first call.
+#                 Its SAC (humanoid_rllab-sac-gpu; one H200, 2026-12-25): 1,112 s, over `seq 575` and
+#                 `monitor 590` (done ~530 s into it).
+#                 A PyBullet-analog run (pybullet_flagrun-radial-gpu, 5 radial flows; one H200,
+#                 2026-12-25, a cost run stopped at 481k): ~50 s to the run's clock, 91.5 s first
+#                 segment, then 4.97 s per 10,240 steps: ~10.5 min per 1M from process start.
 #                 One H100, 2026-12-24: walker2d seed 2 582 s, halfcheetah seed 0 ~620 s from process start;
 #                 one H200, 2026-12-24: halfcheetah seed 1 634 s (then `CUT=1 bash job.sh cut 480` ends
 #                 the queue when the budget cannot finish seed 2).
@@ -122,7 +127,8 @@
 #                 for the constant program too), $SWEEP_ROUNDS (default 2) rounds of 2 segments of 10,240
 #                 steps (checked on the 2-core CPU at 2 agents with all three programs, 2026-12-24: rc 0;
 #                 one H200, 2026-12-24, SWEEP_ROUNDS=1: 231 s in all, docs/BENCHMARKS.md "Sweeps")
-#   scale SECS    issue 20 on a kind with several GPUs (run with kind nvidia-h100-x2/x4/x8): `nfsac bench
+#   scale SECS    issue 20 on a kind with several GPUs (run with kind nvidia-h100-x2/x4/x8; on one GPU it
+#                 times the baseline row alone: 137 s on one H200, 2026-12-25): `nfsac bench
 #                 scale` on hopper-sac-gpu, 64 agents per GPU on 1, 2, 4, ... of them side by side
 #                 ($SCALE_DEVICES, default all the powers of 2 up to every GPU), each compile timed cold (no
 #                 persistent cache); runs/bench-scale/scale.json, rewritten after the compiles and the timing.
