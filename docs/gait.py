@@ -18,7 +18,9 @@ on the ants the torso's x-velocity (qvel[0], the observation's 14th entry); on t
 the x-velocity of the centre of mass, from its position (the observation's last 3 entries) one
 step apart; on the sparse humanoid the root's x-velocity (qvel[0], the observation's 23rd entry).
 Not part of the library; on the 2-core CPU a 5-seed run takes under a minute (one compile, then
-1,000 MJX steps per seed).
+1,000 MJX steps per seed). A moving policy's figures depend on the machine's float rounding (1,000
+steps amplify it; docs/RESULTS.md, "Ant": 0.31 against 0.39 m/s for one seed at AVX2 and SSE4.2), so
+compare them on one machine, over several episodes.
 """
 from __future__ import annotations
 
