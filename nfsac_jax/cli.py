@@ -300,6 +300,9 @@ def _cmd_table(args) -> int:
 
     from nfsac_jax import shape_table, tables
 
+    names = (*tables.TABLES, "shape", "toy")
+    if args.name not in names:
+        return _bad(f"table: unknown table {args.name!r}; allowed: {', '.join(names)}")
     try:
         if args.name == "shape":  # from the runs' analysis.json, not their returns
             md, text, _ = shape_table.build(args.roots, args.protocol)

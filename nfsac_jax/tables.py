@@ -256,7 +256,7 @@ def build(table: str, roots, protocol: str = "fast") -> tuple[str, str, list[dic
     if table == "toy":
         return build_toy(roots)
     if table not in TABLES:
-        raise ValueError(f"table: unknown table {table!r}; allowed: {', '.join(TABLES)}, shape, toy")
+        raise ValueError(f"table: unknown table {table!r}; allowed: {', '.join(TABLES)}, toy")
     from experiments._protocols import PROTOCOLS
 
     if protocol not in PROTOCOLS:

@@ -126,7 +126,9 @@ def test_table_command_and_curves_figure(tmp_path, capsys):
     b = fake_run(root, "hopper-sacnf-fast", [3500.0, 3600.0], 3_861)
     assert main(["table", "mujoco", root]) == 0
     assert os.path.isfile(os.path.join(root, "table_mujoco.md")) and os.path.isfile(os.path.join(root, "table_mujoco.csv"))
+    capsys.readouterr()
     assert main(["table", "nope", root]) == 2
+    assert "table: unknown table 'nope'; allowed: mujoco, sparse, pybullet, ablation, shape, toy" in capsys.readouterr().err
     assert main(["table", "mujoco", root, "--protocol", "slow"]) == 2
     capsys.readouterr()
     assert main(["figure", "curves", a, b, "--out", root]) == 0
