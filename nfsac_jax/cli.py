@@ -298,16 +298,10 @@ def _cmd_analyse(args) -> int:
 def _cmd_table(args) -> int:
     import os
 
-    from nfsac_jax import shape_table, tables
+    from nfsac_jax.tables import build
 
-    names = (*tables.TABLES, "shape", "toy")
-    if args.name not in names:
-        return _bad(f"table: unknown table {args.name!r}; allowed: {', '.join(names)}")
     try:
-        if args.name == "shape":  # from the runs' analysis.json, not their returns
-            md, text, _ = shape_table.build(args.roots, args.protocol)
-        else:
-            md, text, _ = tables.build(args.name, args.roots, args.protocol)
+        md, text, _ = build(args.name, args.roots, args.protocol)
     except ValueError as err:
         return _bad(str(err))
     out = args.out or args.roots[0]

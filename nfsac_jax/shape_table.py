@@ -1,21 +1,17 @@
 """The paper's shape table (its supplementary): the gap-statistic differences k1-k2 and k1-k10, the
 skewness and the excess kurtosis of SAC-NF's policy on Ant, Walker2d and rllab's Humanoid, each beside
-the Gaussian SAC control of the same task and the paper's figures, as Markdown and CSV
-(`nfsac table shape`).
+the Gaussian SAC control of the same task and the paper's figures (`nfsac table shape`, through
+tables.build, which finds the runs and writes the CSV).
 
 A cell is read from the analysis.json that `nfsac analyse RUN` writes into the run folder of the
-preset f"{task}-{agent}-{protocol}" (tables.find_runs): mean +- std over the seeds analysed. A run
+preset f"{task}-{agent}-{protocol}": mean +- std over the seeds analysed. A run
 with no analysis.json is "- (not analysed: nfsac analyse FOLDER)"; one whose policy was saved after
 its analysis is marked stale. Reads run folders only; never trains or analyses.
 """
 from __future__ import annotations
 
-import csv
-import io
 import json
 import os
-
-from nfsac_jax.tables import find_runs
 
 TASKS = ("ant", "walker2d", "humanoid_rllab")
 AGENTS = (("sacnf", "SAC-NF"), ("sac", "SAC"))
@@ -34,8 +30,11 @@ def read_analysis(folder: str) -> tuple[dict | None, str]:
     path = os.path.join(folder, "analysis.json")
     if not os.path.exists(path):
         return None, f"not analysed: nfsac analyse {folder}"
-    with open(path) as f:
-        result = json.load(f)
+    try:
+        with open(path) as f:
+            result = json.load(f)
+    except ValueError:  # not JSON at all
+        result = None
     if not isinstance(result, dict) or not isinstance(result.get("mean"), dict):
         raise ValueError(f"run: {path} is not an analysis.json of `nfsac analyse` (no 'mean' figures)")
     policy = os.path.join(folder, "policy.msgpack")
@@ -51,13 +50,9 @@ def _figure(result: dict, key: str) -> str:
     return f"{mean:.3f}" if std is None else f"{mean:.3f} +- {std:.3f}"
 
 
-def build(roots, protocol: str = "gpu") -> tuple[str, str, list[dict]]:
-    """(markdown, csv, records): one row per task and agent of TASKS x AGENTS."""
-    from experiments._protocols import PROTOCOLS
-
-    if protocol not in PROTOCOLS:
-        raise ValueError(f"protocol: got {protocol!r}; allowed: {', '.join(PROTOCOLS)}")
-    runs = find_runs(roots)
+def build(runs: dict[str, str], protocol: str) -> tuple[str, list[dict]]:
+    """(markdown, records): one row per task and agent of TASKS x AGENTS, from `runs` (preset -> run
+    folder, as tables.find_runs finds them)."""
     header = ["task", "policy"] + [h for _, h in FIGURES] + ["seeds", "paper (k1-k2 / k1-k10 / skew / kurtosis)"]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     records = []
@@ -81,12 +76,7 @@ def build(roots, protocol: str = "gpu") -> tuple[str, str, list[dict]]:
             rec["note"] = note
             lines.append("| " + " | ".join([task, head] + cells + [paper]) + " |")
             records.append(rec)
-    buf = io.StringIO()
-    fields = sorted({k for r in records for k in r}, key=lambda k: (k not in ("task", "policy"), k))
-    writer = csv.DictWriter(buf, fieldnames=fields)
-    writer.writeheader()
-    writer.writerows(records)
     note = (f"\nPolicy shape (`nfsac analyse`: samples of the flow's output before tanh at states of each "
             f"seed's own rollouts), mean +- std over the seeds analysed; protocol {protocol}. The paper's "
             f"column gives its SAC-NF figures; of SAC it reports only gap differences below 1.\n")
-    return "\n".join(lines) + "\n" + note, buf.getvalue(), records
+    return "\n".join(lines) + "\n" + note, records

@@ -15,6 +15,8 @@ import math
 import os
 from typing import Optional
 
+from nfsac_jax import shape_table
+
 # table -> (module of experiments with the rows, columns (agent, header), parameter-ratio pair)
 TABLES = {
     "mujoco": ("experiments.mujoco", [("sac", "SAC"), ("sacnf", "SAC-NF"), ("td3", "TD3"), ("brax_sac", "Brax SAC")],
@@ -235,12 +237,7 @@ def build_toy(roots) -> tuple[str, str, list[dict]]:
     note = ("Per seed, 100 sampled episodes of the trained policy (nfsac_jax/toy_metrics.py): four_goals, the "
             "goals at which >= 5% of them end within 0.25; pitfall, the share that reach the goal, fall into the "
             "pit, end in the strip. Ranked by the mean over seeds.\n")
-    buf = io.StringIO()
-    fields = sorted({k for r in records for k in r}, key=lambda k: (k not in ("task", "run"), k))
-    writer = csv.DictWriter(buf, fieldnames=fields)
-    writer.writeheader()
-    writer.writerows(records)
-    return "\n".join(lines) + "\n" + note, buf.getvalue(), records
+    return "\n".join(lines) + "\n" + note, records_csv(records, ("task", "run")), records
 
 
 def _alpha(rec) -> str:
@@ -252,17 +249,21 @@ def _num(value, fmt) -> str:
 
 
 def build(table: str, roots, protocol: str = "fast") -> tuple[str, str, list[dict]]:
-    """(markdown, csv, records) for one table; missing cells are '-'. `toy` ignores the protocol."""
+    """(markdown, csv, records) for one table; missing cells are '-'. `toy` ignores the protocol;
+    `shape` reads the runs' analysis.json (nfsac_jax/shape_table.py), not their returns."""
     if table == "toy":
         return build_toy(roots)
-    if table not in TABLES:
-        raise ValueError(f"table: unknown table {table!r}; allowed: {', '.join(TABLES)}, toy")
+    if table not in TABLES and table != "shape":
+        raise ValueError(f"table: unknown table {table!r}; allowed: {', '.join(TABLES)}, shape, toy")
     from experiments._protocols import PROTOCOLS
 
     if protocol not in PROTOCOLS:
         raise ValueError(f"protocol: got {protocol!r}; allowed: {', '.join(PROTOCOLS)}")
     configs: dict = {}  # run folder -> its config.json, read once (find_runs, _config_of)
     runs = find_runs(roots, configs)
+    if table == "shape":
+        md, records = shape_table.build(runs, protocol)
+        return md, records_csv(records, ("task", "policy")), records
     _, columns, ratio = TABLES[table]
     records = []
     header = ["task"] + [h for _, h in columns] + (["policy params NF/SAC"] if ratio else [])
@@ -312,14 +313,19 @@ def build(table: str, roots, protocol: str = "fast") -> tuple[str, str, list[dic
             rec["param_ratio"] = a / b if a and b else None
         lines.append("| " + " | ".join(cells) + " |")
         records.append(rec)
-    buf = io.StringIO()
-    fields = sorted({k for r in records for k in r}, key=lambda k: (k != "task", k))
-    writer = csv.DictWriter(buf, fieldnames=fields)
-    writer.writeheader()
-    writer.writerows(records)
     note = (f"\nBest average evaluation return (deterministic policy), mean +- std over seeds; "
             f"protocol {protocol}. A cell marked unfinished is read from the metrics.csv of a run that has "
             f"not finished (no summary.json): its best evaluation so far, with the environment steps trained and those of the last "
             f"evaluated policy. A cell marked 'the same training' is the run of the preset it names, whose "
             f"config equals this cell's preset but for its name.\n")
-    return "\n".join(lines) + "\n" + note, buf.getvalue(), records
+    return "\n".join(lines) + "\n" + note, records_csv(records, ("task",)), records
+
+
+def records_csv(records: list[dict], first: tuple) -> str:
+    """CSV text of a table's records: every key of any record a column, the `first` ones first."""
+    buf = io.StringIO()
+    fields = sorted({k for r in records for k in r}, key=lambda k: (k not in first, k))
+    writer = csv.DictWriter(buf, fieldnames=fields)
+    writer.writeheader()
+    writer.writerows(records)
+    return buf.getvalue()

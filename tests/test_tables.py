@@ -137,8 +137,6 @@ def test_table_command_and_curves_figure(tmp_path, capsys):
 
 
 def test_shape_table_reads_each_runs_analysis_beside_its_control_and_the_paper(tmp_path, capsys):
-    from nfsac_jax.shape_table import build as build_shape
-
     root = str(tmp_path)
 
     def analysed(preset, gap12, kurt, seeds=2):
@@ -155,7 +153,7 @@ def test_shape_table_reads_each_runs_analysis_beside_its_control_and_the_paper(t
     with open(os.path.join(stale, "policy.msgpack"), "wb") as f:  # saved after its analysis
         f.write(b"x")
     os.utime(os.path.join(stale, "analysis.json"), (1, 1))
-    md, text, records = build_shape([root], "gpu")
+    md, text, records = build("shape", [root], "gpu")
     rows = {tuple(c.strip() for c in line.strip("|").split("|")[:2]): line for line in md.splitlines()[2:8]}
     assert rows["ant", "SAC-NF"] == ("| ant | SAC-NF | 7.000 +- 0.010 | 14.000 +- 0.010 | -0.500 +- 0.010 | "
                                      "-0.250 +- 0.010 | 2 | 6.8 / 11.8 / -0.017 / -0.26 |")
@@ -167,13 +165,16 @@ def test_shape_table_reads_each_runs_analysis_beside_its_control_and_the_paper(t
     assert rec["ant", "SAC"]["excess kurtosis_mean"] == 0.0 and rec["ant", "SAC"]["seeds"] == 3
     assert text.splitlines()[0].startswith("policy,task,")
     # the other protocols' runs are other cells; the command writes table_shape.md/.csv
-    assert "| ant | SAC-NF | - (no run) |" in build_shape([root], "fast")[0]
+    assert "| ant | SAC-NF | - (no run) |" in build("shape", [root], "fast")[0]
     assert main(["table", "shape", root]) == 0
     assert os.path.isfile(os.path.join(root, "table_shape.md")) and os.path.isfile(os.path.join(root, "table_shape.csv"))
     capsys.readouterr()
     assert main(["table", "shape", root, "--protocol", "slow"]) == 2
     assert "protocol: got 'slow'; allowed:" in capsys.readouterr().err
     json.dump({"gap": 1}, open(os.path.join(root, "ant-sac-gpu", "analysis.json"), "w"))  # not nfsac analyse's
+    assert main(["table", "shape", root]) == 2
+    assert "ant-sac-gpu/analysis.json is not an analysis.json of `nfsac analyse`" in capsys.readouterr().err
+    open(os.path.join(root, "ant-sac-gpu", "analysis.json"), "w").write("{cut off")  # not JSON at all
     assert main(["table", "shape", root]) == 2
     assert "ant-sac-gpu/analysis.json is not an analysis.json of `nfsac analyse`" in capsys.readouterr().err
 
