@@ -66,13 +66,13 @@ def build(runs: dict[str, str], protocol: str) -> tuple[str, list[dict]]:
             if result is None:
                 cells = [f"- ({note})"] + ["-"] * (len(FIGURES) - 1) + ["-"]
             else:
-                cells = [_figure(result, key) for key, _ in FIGURES] + [str(len(result.get("per_seed", [])))]
+                rec["seeds"] = len(result.get("per_seed", []))
+                cells = [_figure(result, key) for key, _ in FIGURES] + [str(rec["seeds"])]
                 if note:
                     cells[0] += f" ({note})"
                 for key, h in FIGURES:
                     rec[f"{h}_mean"] = result["mean"].get(key)
                     rec[f"{h}_std"] = result.get("std_over_seeds", {}).get(key)
-                rec["seeds"] = len(result.get("per_seed", []))
             rec["note"] = note
             lines.append("| " + " | ".join([task, head] + cells + [paper]) + " |")
             records.append(rec)
