@@ -43,14 +43,16 @@ CELLS = {
     "ant-sacnf-gpu": ["gpu-2026-12-22c/ant-sacnf-gpu.csv"],
     "ant-brax_sac-gpu": ["gpu-2026-12-22c/ant-brax_sac-gpu-s0.csv", "gpu-2026-12-22d/ant-brax_sac-gpu-s1.csv",
                          "gpu-2026-12-22d/ant-brax_sac-gpu-s2.csv"],
-    # the rest of the paper's mujoco table (issue 18); SAC stopped by the device budget one segment short of 1M
-    "humanoid-sac-gpu": ["gpu-2026-12-24g/humanoid-sac-gpu.partial-993k.csv"],
+    # the rest of the paper's mujoco table (issue 18); SAC's first run (gpu-2026-12-24g, stopped by the
+    # device budget one segment short of 1M, archived as a partial CSV) was rerun in full on 2026-12-25
+    "humanoid-sac-gpu": ["gpu-2026-12-25e/humanoid-sac-gpu.csv"],
     "humanoid-sacnf-gpu": ["gpu-2026-12-25/humanoid-sacnf-gpu.csv"],
     "humanoid_rllab-sac-gpu": ["gpu-2026-12-25d/humanoid_rllab-sac-gpu.csv"],  # 3M steps
     "humanoid_rllab-sacnf-gpu": ["gpu-2026-12-25b/humanoid_rllab-sacnf-gpu.csv"],  # 3M steps
     # the sparse table (issue 18)
     "sparse_humanoid-sac-gpu": ["gpu-2026-12-25c/sparse_humanoid-sac-gpu.csv"],
     "sparse_humanoid-td3-gpu": ["gpu-2026-12-25c/sparse_humanoid-td3-gpu.csv"],
+    "sparse_humanoid-sacnf-gpu": ["gpu-2026-12-25e/sparse_humanoid-sacnf-gpu.csv"],
 }
 
 # the `nfsac table` tables built from the cells above
@@ -63,7 +65,7 @@ TABLES = ("mujoco", "sparse", "shape")
 # every rebuilt KL is the corrected one. Runs trained since log the corrected value.
 KL_BEFORE_BIAS_FIX = ("hopper-sac-gpu", "hopper-sacnf-gpu", "walker2d-sac-gpu", "walker2d-sacnf-gpu",
                       "halfcheetah-sac-gpu", "halfcheetah-sacnf-gpu", "ant-sac-gpu", "ant-sacnf-gpu",
-                      "humanoid-sac-gpu", "humanoid-sacnf-gpu")
+                      "humanoid-sacnf-gpu")  # humanoid SAC's cell is its 2026-12-25 rerun, logged corrected
 
 
 def add_kl_bias(run_dir: str) -> float:

@@ -95,8 +95,10 @@
 #                 same for humanoid_rllab-sacnf-gpu: 101 s and 91 s from process start, both in one
 #                 `seq 340` (219 s held); 3.5-3.6 s per 10,240 steps of 5 seeds after a ~45 s first segment.
 #                 The full humanoid-sac-gpu run (one H200, 2026-12-24): 505 s of its own wall time to
-#                 993k steps, ~4.4 s per 10,240 steps late in the run (longer episodes, longer
-#                 evaluations): ~9.5 min per 5-seed 1M humanoid run from process start.
+#                 993k steps, 3.47 s per 10,240 steps and ~110 s of checkpoints (it predates --keep 0).
+#                 Its rerun with --keep 0 (one H200, 2026-12-25), after sparse_humanoid-sacnf-gpu in one
+#                 SEQ: 660 s (sparse SAC-NF) and 520 s (humanoid SAC) from process start, over `seq 570`,
+#                 `monitor 590` and `monitor 150` (done 30 s into it; 1,459 s held in all).
 #                 At the cost-run figure a 5-seed 3M humanoid_rllab run (~18.5 min) fits one session started at the
 #                 first call (`seq 570`, then `monitor` calls); otherwise a cell runs as parts, one
 #                 per session, e.g. SEQ="train --quiet --preset humanoid_rllab-sacnf-gpu --seeds 2

@@ -493,22 +493,22 @@ def test_results_core_table_is_what_the_archived_runs_say(tmp_path):
     assert set(stated) == {"hopper", "walker2d", "halfcheetah", "ant"}
     for task, cells in stated.items():
         assert [number(c) for c in cells] == [number(c) for c in built[task]], (task, cells, built[task])
-    # a run stopped early (archived as {preset}.partial-{N}k.csv) is rebuilt unfinished, never final
-    assert built["humanoid"][0].endswith("(unfinished: 993k steps, evaluated to 922k)"), built["humanoid"]
-    assert re.fullmatch(r"\d+ \+- \d+", built["humanoid"][1]), built["humanoid"]  # SAC-NF's full run: final
+    # humanoid's SAC cell is its full rerun (the first run, stopped at 993k, stays archived as a partial
+    # CSV) and SAC-NF's full run: both final
+    assert core_table.CELLS["humanoid-sac-gpu"] == ["gpu-2026-12-25e/humanoid-sac-gpu.csv"]
+    assert all(re.fullmatch(r"\d+ \+- \d+", cell) for cell in built["humanoid"][:2]), built["humanoid"]
     assert re.fullmatch(r"\d+ \+- \d+", built["humanoid_rllab"][1]), built["humanoid_rllab"]  # 3M steps: final
     # the rest of the paper's humanoid rows: the docs' table states what the archived runs say, a cell
     # not run as "-", an unfinished one with the same steps
     rest = {task: cells[1:3] for task, cells in results_table("| task | steps | ours SAC | ours SAC-NF | paper").items()}
     assert set(rest) == {"humanoid", "humanoid_rllab"}
     assert_stated(rest, {task: built[task][:2] for task in rest})
-    assert rest["humanoid"][0].endswith("(unfinished: 993k steps, evaluated to 922k)")
     # the sparse table (table_sparse.md: SAC, SAC-NF, TD3) says what the archived sparse runs say
     sparse = {task: c[:3] for task, c in built_table("sparse").items()}
     stated = {task: cells[1:4] for task, cells in results_table("| task | steps | ours SAC | ours SAC-NF | ours TD3").items()}
     assert set(stated) == {"sparse_halfcheetah", "sparse_humanoid"}
     assert_stated(stated, sparse)
-    assert sparse["sparse_humanoid"][0] != "-" and sparse["sparse_humanoid"][2] != "-"
+    assert "-" not in sparse["sparse_humanoid"], sparse["sparse_humanoid"]  # SAC, SAC-NF, TD3 all run
     # the shape table (table_shape.md, from the archived analysis.json of each SAC-NF run and its SAC
     # control) stands in the docs line for line, every cell analysed
     shape = (tmp_path / "x" / "table_shape.md").read_text().splitlines()[:8]
@@ -532,6 +532,8 @@ def test_results_core_table_is_what_the_archived_runs_say(tmp_path):
         archived = kl_column(os.path.join(docs, core_table.CELLS[cell][0]))
         np.testing.assert_allclose(kl_column(table / cell / "metrics.csv"), archived + d * log_std_bias(500), rtol=1e-6)
     assert abs(kl_column(table / "ant-sac-gpu" / "metrics.csv").mean()) < 2e-3  # a Gaussian policy: ~0
-    assert "humanoid_rllab-sacnf-gpu" not in core_table.KL_BEFORE_BIAS_FIX
-    np.testing.assert_array_equal(kl_column(table / "humanoid_rllab-sacnf-gpu" / "metrics.csv"),
-                                  kl_column(os.path.join(docs, core_table.CELLS["humanoid_rllab-sacnf-gpu"][0])))
+    for cell in ("humanoid_rllab-sacnf-gpu", "humanoid-sac-gpu"):  # trained with the correction
+        assert cell not in core_table.KL_BEFORE_BIAS_FIX
+        np.testing.assert_array_equal(kl_column(table / cell / "metrics.csv"),
+                                      kl_column(os.path.join(docs, core_table.CELLS[cell][0])))
+    assert abs(kl_column(table / "humanoid-sac-gpu" / "metrics.csv").mean()) < 2e-3  # a Gaussian policy: ~0
