@@ -98,7 +98,7 @@
 #                 993k steps, 3.47 s per 10,240 steps and ~110 s of checkpoints (it predates --keep 0).
 #                 Its rerun with --keep 0 (one H200, 2026-12-25), after sparse_humanoid-sacnf-gpu in one
 #                 SEQ: 660 s (sparse SAC-NF) and 520 s (humanoid SAC) from process start, over `seq 570`,
-#                 `monitor 590` and `monitor 150` (done 30 s into it; 1,459 s held in all).
+#                 `monitor 590` and `monitor 150` (done 30 s into it; 1,460 s held in all).
 #                 At the cost-run figure a 5-seed 3M humanoid_rllab run (~18.5 min) fits one session started at the
 #                 first call (`seq 570`, then `monitor` calls); otherwise a cell runs as parts, one
 #                 per session, e.g. SEQ="train --quiet --preset humanoid_rllab-sacnf-gpu --seeds 2

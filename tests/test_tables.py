@@ -497,6 +497,14 @@ def test_results_core_table_is_what_the_archived_runs_say(tmp_path):
     # CSV) and SAC-NF's full run: both final
     assert core_table.CELLS["humanoid-sac-gpu"] == ["gpu-2026-12-25e/humanoid-sac-gpu.csv"]
     assert all(re.fullmatch(r"\d+ \+- \d+", cell) for cell in built["humanoid"][:2]), built["humanoid"]
+    # a run stopped early (archived as {preset}.partial-{N}k.csv) is rebuilt unfinished, never final:
+    # the first humanoid SAC run, alone in a table of its own
+    partial = core_table._rebuild_runs().rebuild(str(tmp_path / "partial"),
+                                                 os.path.join(docs, "gpu-2026-12-24g/humanoid-sac-gpu.partial-993k.csv"))
+    assert not os.path.exists(os.path.join(partial, "summary.json"))
+    row = next(line for line in build("mujoco", [str(tmp_path / "partial")], "gpu")[0].splitlines()
+               if line.startswith("| humanoid |"))
+    assert row.startswith("| humanoid | 5382 +- 158 (unfinished: 993k steps, evaluated to 922k) | - |"), row
     assert re.fullmatch(r"\d+ \+- \d+", built["humanoid_rllab"][1]), built["humanoid_rllab"]  # 3M steps: final
     # the rest of the paper's humanoid rows: the docs' table states what the archived runs say, a cell
     # not run as "-", an unfinished one with the same steps
